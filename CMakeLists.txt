@@ -1,0 +1,32 @@
+# One CMake tree for every target. Pick the target with a toolchain file:
+#   native (default)                      unit tests (doctest), host helper, simavr tools
+#   -DCMAKE_TOOLCHAIN_FILE=cmake/avr-gcc.cmake     ATmega2560 test image (runs in simavr)
+#   -DCMAKE_TOOLCHAIN_FILE=cmake/arm-none-eabi.cmake  Cortex-M0 test image (runs in qemu)
+cmake_minimum_required(VERSION 3.20)
+project(tilde C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+include(cmake/sources.cmake)
+
+set(TILDE_WARNINGS -Wall -Wextra -Werror -Wshadow -Wconversion -Wsign-conversion)
+
+if(NOT DEFINED TILDE_TARGET)
+  set(TILDE_TARGET native)
+endif()
+
+if(TILDE_TARGET STREQUAL "avr")
+  add_subdirectory(firmware/test/targets/avr)
+  add_subdirectory(firmware/telehand_mega)
+elseif(TILDE_TARGET STREQUAL "m0")
+  add_subdirectory(firmware/test/targets/m0)
+else()
+  enable_testing()
+  add_subdirectory(firmware/test/native)
+  if(EXISTS ${CMAKE_SOURCE_DIR}/firmware/sim/CMakeLists.txt)
+    add_subdirectory(firmware/sim)
+  endif()
+endif()

@@ -1,0 +1,16 @@
+# The portable core and its unit tests: one list, used by every target.
+set(TILDE_ROOT ${CMAKE_CURRENT_LIST_DIR}/..)
+set(TILDE_COMMON_INCLUDE ${TILDE_ROOT}/firmware/common)
+set(TILDE_COMMON_SOURCES
+  ${TILDE_ROOT}/firmware/common/protocol/crc16.cpp
+  ${TILDE_ROOT}/firmware/common/protocol/cobs.cpp
+  ${TILDE_ROOT}/firmware/common/protocol/frame.cpp
+)
+set(TILDE_TEST_INCLUDE ${TILDE_ROOT}/firmware/test)
+set(TILDE_COMMON_TEST_SOURCES
+  ${TILDE_ROOT}/firmware/test/test_crc16.cpp
+  ${TILDE_ROOT}/firmware/test/test_cobs.cpp
+  ${TILDE_ROOT}/firmware/test/test_frame.cpp
+  ${TILDE_ROOT}/firmware/test/test_messages.cpp
+  ${TILDE_ROOT}/firmware/test/test_golden.cpp
+)

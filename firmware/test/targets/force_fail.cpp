@@ -1,0 +1,3 @@
+#include "check.hpp"
+
+TEST_CASE("forced failure") { CHECK(1 == 2); }

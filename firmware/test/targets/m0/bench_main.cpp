@@ -1,0 +1,100 @@
+// Benchmark regions for the emulated Cortex-M0; see bench.hpp for the rules and
+// for exactly what is counted. Add a region: write `void fn(void* ctx)`, prepare
+// its inputs here, call tilde_bench::run("<area>.<name>", fn, &ctx), then check
+// the result. tools/m0_count.py prints "BENCH <name> <count> instructions".
+#include <stddef.h>
+#include <stdint.h>
+
+#include "bench.hpp"
+#include "protocol/frame.hpp"
+#include "protocol/messages.gen.hpp"
+
+namespace {
+
+using namespace tilde::proto;
+
+// ---- protocol.m0_decode_instructions ---------------------------------------
+// One JOINT_STATE frame, COBS-encoded with its 0x00 delimiter, fed whole into a
+// StreamDecoder until it reports a frame, then unpacked into a JointState. The
+// decoder is constructed outside the region and has already decoded one frame
+// (reused, at a frame boundary), as on the board's receive path.
+constexpr uint16_t kDecodeSeq = 0xBEEFU;
+
+struct DecodeCtx {
+  const uint8_t* wire;
+  size_t wire_len;
+  StreamDecoder* decoder;
+  JointState out;
+  uint16_t seq;
+  bool ok;
+};
+
+__attribute__((noipa)) void region_decode(void* p) {
+  DecodeCtx& c = *static_cast<DecodeCtx*>(p);
+  FrameView view{};
+  bool got = false;
+  size_t off = 0;
+  while (!got && off < c.wire_len) {
+    const size_t used = c.decoder->feed(c.wire + off, c.wire_len - off, view, got);
+    if (used == 0) {
+      break;
+    }
+    off += used;
+  }
+  c.seq = view.seq;
+  c.ok = got && view.id == JointState::kId && unpack(view.payload, view.len, c.out);
+}
+
+JointState make_joint_state() {
+  JointState m{};
+  m.mcu_time_us = 123456789UL;
+  for (size_t i = 0; i < kJoints; ++i) {
+    const int32_t k = static_cast<int32_t>(i);
+    const int32_t pos = 1000 + k * 1637;                               // 1000 .. 19007 um
+    const int32_t err = (i % 2U == 0U) ? 150 - k * 37 : -210 + k * 23;  // target - position
+    m.position_um[i] = static_cast<int16_t>(pos);
+    m.target_um[i] = static_cast<int16_t>(pos + err);
+    m.effort[i] = static_cast<int16_t>((i % 3U == 0U ? -1 : 1) * (97 + k * 71));  // +-97 .. 878
+  }
+  m.mode = static_cast<uint8_t>(Mode::POSITION);
+  m.fault_flags = static_cast<uint16_t>((1U << static_cast<unsigned>(FaultCode::STALL)) |
+                                        (1U << static_cast<unsigned>(FaultCode::CALIBRATION_DEFAULTS)));
+  return m;
+}
+
+bool same(const JointState& a, const JointState& b) {
+  if (a.mcu_time_us != b.mcu_time_us || a.mode != b.mode || a.fault_flags != b.fault_flags) {
+    return false;
+  }
+  for (size_t i = 0; i < kJoints; ++i) {
+    if (a.position_um[i] != b.position_um[i] || a.target_um[i] != b.target_um[i] ||
+        a.effort[i] != b.effort[i]) {
+      return false;
+    }
+  }
+  return true;
+}
+
+void bench_decode() {
+  static const char kName[] = "protocol.m0_decode_instructions";
+  const JointState in = make_joint_state();
+  static uint8_t wire[kMaxWireFrame];
+  const size_t n = encode_message(in, kDecodeSeq, wire, sizeof wire);
+  if (n == 0) {
+    tilde_bench::fail("protocol.m0_decode_instructions: encode_message failed");
+    return;
+  }
+  static StreamDecoder decoder;
+  DecodeCtx warm{wire, n, &decoder, JointState{}, 0, false};
+  region_decode(&warm);  // not measured: leaves the decoder used, at a frame boundary
+  DecodeCtx ctx{wire, n, &decoder, JointState{}, 0, false};
+  tilde_bench::run(kName, region_decode, &ctx);
+  if (!warm.ok || !ctx.ok || ctx.seq != kDecodeSeq || !same(ctx.out, in) ||
+      decoder.counters().frames != 2U || decoder.counters().errors() != 0U) {
+    tilde_bench::fail("protocol.m0_decode_instructions: decoded frame differs");
+  }
+}
+
+}  // namespace
+
+void tilde_bench_regions() { bench_decode(); }

@@ -1,0 +1,323 @@
+# The Tilde wire protocol: the one definition.
+#
+# tools/gen_protocol.py renders this file into
+#   firmware/common/protocol/messages.gen.hpp   (C++17, no Arduino headers)
+#   sdk/tilde_sdk/protocol/messages.py          (Python)
+#   docs/protocol.md                            (reference)
+# and `make check-generated` fails when any of them is stale.
+#
+# The schema hash (CRC-32 of the canonical wire-relevant content: names, ids,
+# types, counts, units, enum values, param ranges; not the docs) is compiled into
+# both sides and exchanged in HELLO/INFO. Any change that matters on the wire
+# changes the hash.
+
+protocol_version: 1
+max_payload: 120          # bytes; frames with a longer payload are rejected whole
+
+frame:
+  doc: >
+    A frame is header + payload + CRC, COBS-encoded and terminated by one 0x00.
+    All multi-byte fields are little-endian and explicitly packed (never a struct cast).
+  crc: CRC-16/CCITT-FALSE   # poly 0x1021, init 0xFFFF, no reflection, xorout 0; check("123456789") = 0x29B1
+  header:
+    - {name: version, type: u8, doc: "protocol_version of the sender"}
+    - {name: msg_id, type: u8, doc: "message id, see the tables below"}
+    - {name: seq, type: u16, doc: "per-sender, per-port sequence number; wraps at 65536"}
+  trailer:
+    - {name: crc, type: u16, doc: "CRC-16/CCITT-FALSE over header and payload"}
+
+enums:
+  BoardKind:
+    type: u8
+    doc: Which board sent INFO.
+    values:
+      - {name: UNKNOWN, value: 0}
+      - {name: DELTAHAND, value: 1, doc: "Feather M0 driving 12 actuators"}
+      - {name: TELEHAND, value: 2, doc: "Mega 2560 reading 12 sliders"}
+      - {name: VIRTUAL_DELTAHAND, value: 3, doc: "host build of the DeltaHand firmware with a plant model"}
+      - {name: VIRTUAL_TELEHAND, value: 4, doc: "the real TeleHand image running in simavr"}
+
+  Mode:
+    type: u8
+    doc: Control mode of the DeltaHand (the TeleHand reports IDLE or TWIN).
+    values:
+      - {name: IDLE, value: 0, doc: "motors off (coast)"}
+      - {name: POSITION, value: 1, doc: "PID to targets from the host"}
+      - {name: TWIN, value: 2, doc: "PID to targets from the TeleHand on the twin UART"}
+      - {name: ESTOP, value: 3, doc: "motors cut at once; leave with SET_MODE IDLE after clearing faults"}
+
+  Error:
+    type: u8
+    doc: NACK error codes.
+    values:
+      - {name: NONE, value: 0}
+      - {name: UNKNOWN_MESSAGE, value: 1, doc: "the board does not handle this message id"}
+      - {name: BAD_LENGTH, value: 2, doc: "payload length does not match the message"}
+      - {name: UNKNOWN_PARAM, value: 3, doc: "no such CONFIG parameter on this board"}
+      - {name: BAD_INDEX, value: 4, doc: "parameter index out of range"}
+      - {name: OUT_OF_RANGE, value: 5, doc: "value outside the parameter's limits"}
+      - {name: READ_ONLY, value: 6, doc: "parameter cannot be written"}
+      - {name: BAD_MODE, value: 7, doc: "not allowed in the current mode"}
+      - {name: FAULT_ACTIVE, value: 8, doc: "a latched fault must be cleared first"}
+      - {name: STORAGE, value: 9, doc: "EEPROM/flash write or verify failed"}
+      - {name: BUSY, value: 10, doc: "try again later"}
+      - {name: BAD_VALUE, value: 11, doc: "a field holds a value its enum does not define"}
+
+  FaultCode:
+    type: u8
+    doc: Fault reasons, in FAULT messages and as bits (1 << value) in fault_flags.
+    values:
+      - {name: NONE, value: 0}
+      - {name: WATCHDOG, value: 1, doc: "no valid target within the watchdog time"}
+      - {name: STALL, value: 2, doc: "effort saturated without motion; that motor is off"}
+      - {name: ADC_RANGE, value: 3, doc: "a position reading is outside its valid range"}
+      - {name: ADC_TIMEOUT, value: 4, doc: "an ADC stopped answering"}
+      - {name: I2C_ERROR, value: 5, doc: "an I2C transfer failed"}
+      - {name: ESTOP, value: 6, doc: "emergency stop requested"}
+      - {name: LOOP_OVERRUN, value: 7, doc: "the control loop missed its deadline"}
+      - {name: CALIBRATION_DEFAULTS, value: 8, doc: "stored calibration missing or corrupt; safe defaults in use"}
+      - {name: TWIN_LINK_LOST, value: 9, doc: "no frame from the twin in watchdog time"}
+
+  ConfigAction:
+    type: u8
+    doc: What CONFIG_STORE does.
+    values:
+      - {name: SAVE, value: 0, doc: "write the current configuration to non-volatile storage"}
+      - {name: LOAD, value: 1, doc: "reload the stored configuration"}
+      - {name: DEFAULTS, value: 2, doc: "restore defaults (not stored until SAVE)"}
+
+  Port:
+    type: u8
+    doc: Which link a STATS report is about.
+    values:
+      - {name: HOST, value: 0, doc: "USB serial to the PC"}
+      - {name: TWIN, value: 1, doc: "the UART between TeleHand and DeltaHand"}
+
+bitfields:
+  Capability:
+    type: u32
+    doc: Capability bits in INFO.
+    bits:
+      - {name: JOINT_STATE, bit: 0, doc: "streams JOINT_STATE"}
+      - {name: SLIDERS, bit: 1, doc: "streams SLIDERS"}
+      - {name: TWIN_SOURCE, bit: 2, doc: "can send twin targets on its twin UART"}
+      - {name: TWIN_SINK, bit: 3, doc: "can follow twin targets from its twin UART"}
+      - {name: PERSISTENT_CONFIG, bit: 4, doc: "CONFIG_STORE SAVE survives a reset"}
+      - {name: VIRTUAL, bit: 5, doc: "a simulated board"}
+
+  Status:
+    type: u16
+    doc: Status bits in INFO and STATS.
+    bits:
+      - {name: CALIBRATION_DEFAULTS, bit: 0, doc: "stored calibration was missing or corrupt"}
+      - {name: TWIN_ENABLED, bit: 1, doc: "twin forwarding/following is on"}
+      - {name: FAULT_LATCHED, bit: 2, doc: "a fault is latched; see fault_flags"}
+      - {name: CONFIG_DIRTY, bit: 3, doc: "configuration differs from the stored copy"}
+
+# Every message has a fixed payload size, so a frame's length is checked against its id.
+# dir: h2d (host to device), d2h (device to host), t2d (TeleHand to DeltaHand on the twin UART).
+messages:
+  - name: HELLO
+    id: 0x01
+    dir: [h2d]
+    doc: Opens a session; the board answers INFO.
+    fields:
+      - {name: host_protocol_version, type: u8, doc: "the host's protocol_version"}
+      - {name: host_schema_hash, type: u32, doc: "the host's schema hash"}
+
+  - name: INFO
+    id: 0x02
+    dir: [d2h]
+    doc: Who the board is. Sent in answer to HELLO.
+    fields:
+      - {name: board_kind, type: u8, enum: BoardKind}
+      - {name: fw_major, type: u8}
+      - {name: fw_minor, type: u8}
+      - {name: fw_patch, type: u8}
+      - {name: protocol_version, type: u8}
+      - {name: schema_hash, type: u32}
+      - {name: board_uid, type: u8, count: 16, doc: "unique board id (SAMD21 serial, or a random id kept in EEPROM)"}
+      - {name: capabilities, type: u32, bitfield: Capability}
+      - {name: status, type: u16, bitfield: Status}
+      - {name: n_joints, type: u8, doc: "joints or sliders on this board (12)"}
+
+  - name: PING
+    id: 0x03
+    dir: [h2d]
+    doc: Latency and clock sync probe; the board answers PONG at once.
+    fields:
+      - {name: token, type: u32, doc: "chosen by the host, echoed"}
+      - {name: host_time_us, type: u64, unit: us, doc: "host clock at send, echoed"}
+
+  - name: PONG
+    id: 0x04
+    dir: [d2h]
+    doc: Answer to PING, with the MCU clock at receipt and at send.
+    fields:
+      - {name: token, type: u32}
+      - {name: host_time_us, type: u64, unit: us}
+      - {name: mcu_rx_us, type: u32, unit: us, doc: "MCU clock when PING was decoded"}
+      - {name: mcu_tx_us, type: u32, unit: us, doc: "MCU clock when PONG was queued"}
+
+  - name: SET_TARGETS
+    id: 0x10
+    dir: [h2d, t2d]
+    doc: >
+      Twelve joint targets. From the host in POSITION mode; from the TeleHand on the
+      twin UART in TWIN mode. The DeltaHand clamps them to its limits and slew rate.
+    fields:
+      - {name: target_um, type: i16, count: 12, unit: um, doc: "actuator positions, 0 to 20000 over the stroke"}
+
+  - name: JOINT_STATE
+    id: 0x11
+    dir: [d2h]
+    doc: The DeltaHand's measured state, streamed at stream_hz.
+    fields:
+      - {name: mcu_time_us, type: u32, unit: us}
+      - {name: position_um, type: i16, count: 12, unit: um}
+      - {name: target_um, type: i16, count: 12, unit: um, doc: "target after limits and slew"}
+      - {name: effort, type: i16, count: 12, unit: permille, doc: "signed motor command, -1000 to 1000 of full PWM"}
+      - {name: mode, type: u8, enum: Mode}
+      - {name: fault_flags, type: u16, doc: "bit (1 << FaultCode) per latched fault"}
+
+  - name: SLIDERS
+    id: 0x12
+    dir: [d2h]
+    doc: The TeleHand's sliders, streamed at stream_hz.
+    fields:
+      - {name: mcu_time_us, type: u32, unit: us, doc: "time of the scan these values come from"}
+      - {name: raw, type: u16, count: 12, unit: counts, doc: "filtered ADC counts, slider order"}
+      - {name: joint_um, type: i16, count: 12, unit: um, doc: "calibrated joint values, joint order (index map applied)"}
+      - {name: status, type: u16, bitfield: Status}
+
+  - name: SET_MODE
+    id: 0x20
+    dir: [h2d]
+    doc: Changes mode; ACK or NACK.
+    fields:
+      - {name: mode, type: u8, enum: Mode}
+
+  - name: CONFIG_GET
+    id: 0x21
+    dir: [h2d]
+    doc: Reads one parameter; the board answers CONFIG_VALUE or NACK.
+    fields:
+      - {name: param, type: u16, doc: "parameter id, see Parameters"}
+      - {name: index, type: u8, doc: "joint/channel index for per-joint parameters, else 0"}
+
+  - name: CONFIG_SET
+    id: 0x22
+    dir: [h2d]
+    doc: Writes one parameter; the board answers CONFIG_VALUE with the value now in force, or NACK.
+    fields:
+      - {name: param, type: u16}
+      - {name: index, type: u8}
+      - {name: value, type: i32}
+
+  - name: CONFIG_VALUE
+    id: 0x23
+    dir: [d2h]
+    doc: One parameter's value.
+    fields:
+      - {name: param, type: u16}
+      - {name: index, type: u8}
+      - {name: value, type: i32}
+
+  - name: CONFIG_STORE
+    id: 0x24
+    dir: [h2d]
+    doc: Saves, reloads or resets the configuration; ACK or NACK.
+    fields:
+      - {name: action, type: u8, enum: ConfigAction}
+
+  - name: ACK
+    id: 0x30
+    dir: [d2h]
+    doc: A request succeeded.
+    fields:
+      - {name: msg_id, type: u8, doc: "id of the request"}
+      - {name: seq, type: u16, doc: "seq of the request"}
+
+  - name: NACK
+    id: 0x31
+    dir: [d2h]
+    doc: A request failed, with a precise reason.
+    fields:
+      - {name: msg_id, type: u8}
+      - {name: seq, type: u16}
+      - {name: error, type: u8, enum: Error}
+      - {name: detail, type: u16, doc: "the parameter id, field index or limit involved, else 0"}
+
+  - name: STATS_GET
+    id: 0x32
+    dir: [h2d]
+    doc: Asks for STATS of one port.
+    fields:
+      - {name: port, type: u8, enum: Port}
+
+  - name: STATS
+    id: 0x33
+    dir: [d2h]
+    doc: Link counters of one port, and loop timing.
+    fields:
+      - {name: port, type: u8, enum: Port}
+      - {name: uptime_us, type: u32, unit: us}
+      - {name: rx_bytes, type: u32, unit: bytes}
+      - {name: rx_frames, type: u32, doc: "valid frames received"}
+      - {name: tx_frames, type: u32}
+      - {name: tx_dropped, type: u32, doc: "frames dropped because the transmit queue was full"}
+      - {name: err_short, type: u32, doc: "frames shorter than header + CRC"}
+      - {name: err_too_long, type: u32, doc: "frames longer than the maximum, rejected whole"}
+      - {name: err_cobs, type: u32, doc: "malformed COBS"}
+      - {name: err_crc, type: u32}
+      - {name: err_version, type: u32}
+      - {name: err_unknown_id, type: u32}
+      - {name: err_length, type: u32, doc: "payload length wrong for the id"}
+      - {name: loop_hz, type: u16, unit: Hz, doc: "main (control or sampling) loop rate"}
+      - {name: loop_jitter_us, type: u16, unit: us, doc: "worst period deviation since the last STATS"}
+      - {name: loop_overruns, type: u32}
+      - {name: idle_permille, type: u16, unit: permille, doc: "share of time the main loop was idle"}
+      - {name: status, type: u16, bitfield: Status}
+
+  - name: FAULT
+    id: 0x40
+    dir: [d2h]
+    doc: Sent when a fault is raised.
+    fields:
+      - {name: mcu_time_us, type: u32, unit: us}
+      - {name: fault, type: u8, enum: FaultCode}
+      - {name: joint, type: u8, doc: "joint involved, or 255 for none"}
+      - {name: detail, type: i32, doc: "reading or time involved, fault-specific"}
+      - {name: fault_flags, type: u16, doc: "all latched faults, bit (1 << FaultCode)"}
+
+  - name: FAULT_CLEAR
+    id: 0x41
+    dir: [h2d]
+    doc: Clears latched faults (bit per FaultCode); ACK or NACK.
+    fields:
+      - {name: mask, type: u16}
+
+# CONFIG parameters. Values travel as i32 in the unit given; limits are enforced on
+# the board and checked by the SDK before sending. per_joint parameters take an index.
+params:
+  - {name: STREAM_HZ, id: 1, boards: [deltahand, telehand], min: 0, max: 2000, default: 200, unit: Hz, doc: "JOINT_STATE/SLIDERS stream rate; 0 stops the stream"}
+  - {name: TWIN_ENABLE, id: 2, boards: [deltahand, telehand], min: 0, max: 1, default: 0, doc: "TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)"}
+  - {name: TWIN_HZ, id: 3, boards: [telehand], min: 10, max: 1000, default: 500, unit: Hz, doc: "twin forwarding rate"}
+  - {name: HOST_BAUD, id: 4, boards: [telehand], min: 9600, max: 2000000, default: 1000000, unit: baud, read_only: true, doc: "host link baud rate"}
+  - {name: KP, id: 10, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 400, unit: "permille/mm", doc: "proportional gain (the reference used 400)"}
+  - {name: KI, id: 11, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 0, unit: "permille/(mm*s)", doc: "integral gain"}
+  - {name: KD, id: 12, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 0, unit: "permille*s/mm/1000", doc: "derivative gain (on measurement)"}
+  - {name: DEADBAND_UM, id: 13, boards: [deltahand], per_joint: true, min: 0, max: 2000, default: 20, unit: um, doc: "position error below which the output is zero"}
+  - {name: MAX_EFFORT, id: 14, boards: [deltahand], per_joint: true, min: 0, max: 1000, default: 1000, unit: permille, doc: "output limit"}
+  - {name: TARGET_MIN_UM, id: 15, boards: [deltahand], per_joint: true, min: 0, max: 20000, default: 1000, unit: um, doc: "lowest allowed target"}
+  - {name: TARGET_MAX_UM, id: 16, boards: [deltahand], per_joint: true, min: 0, max: 20000, default: 19000, unit: um, doc: "highest allowed target"}
+  - {name: SLEW_UM_PER_S, id: 17, boards: [deltahand], min: 100, max: 200000, default: 50000, unit: um/s, doc: "target slew-rate limit"}
+  - {name: WATCHDOG_MS, id: 18, boards: [deltahand], min: 10, max: 10000, default: 200, unit: ms, doc: "command watchdog time"}
+  - {name: WATCHDOG_ACTION, id: 19, boards: [deltahand], min: 0, max: 1, default: 0, doc: "0 = hold position, 1 = stop motors"}
+  - {name: STALL_MS, id: 20, boards: [deltahand], min: 10, max: 10000, default: 500, unit: ms, doc: "saturated effort without motion for this long is a stall"}
+  - {name: CAL_RAW_MIN, id: 30, boards: [telehand], per_joint: true, min: 0, max: 1023, default: 0, unit: counts, doc: "raw value at the slider's 0 mm end"}
+  - {name: CAL_RAW_MAX, id: 31, boards: [telehand], per_joint: true, min: 0, max: 1023, default: 1023, unit: counts, doc: "raw value at the slider's 20 mm end"}
+  - {name: CAL_INVERT, id: 32, boards: [telehand], per_joint: true, min: 0, max: 1, default: 0, doc: "1 if the slider reads backwards"}
+  - {name: CAL_JOINT_MAP, id: 33, boards: [telehand], per_joint: true, min: 0, max: 11, default: [6, 8, 7, 3, 5, 4, 0, 2, 1, 9, 11, 10], doc: "joint driven by slider [index]; the default is the reference map"}
+  - {name: FILTER_CUTOFF_HZ, id: 34, boards: [telehand], min: 0, max: 500, default: 30, unit: Hz, doc: "slider low-pass cutoff; 0 disables"}
+  - {name: DEADBAND_COUNTS, id: 35, boards: [telehand], min: 0, max: 16, default: 1, unit: counts, doc: "slider jitter deadband"}

@@ -1,0 +1,1 @@
+"""Renders protocol/tilde.yaml into C++, Python and Markdown (ODrive-style)."""
