@@ -129,14 +129,24 @@ def count_with_plugin(elf: Path, so: Path, syms: dict[str, int], timeout: float)
     return windows, r.stdout + r.stderr
 
 
+def one_insn_per_tb_args() -> list[str]:
+    """-singlestep until QEMU 8.0; QEMU 8.1 renamed it."""
+    r = run(["qemu-system-arm", "--version"], capture_output=True, text=True)
+    m = re.search(r"version (\d+)\.(\d+)", r.stdout)
+    if m and (int(m.group(1)), int(m.group(2))) >= (8, 1):
+        return ["-accel", "tcg,one-insn-per-tb=on"]
+    return ["-singlestep"]
+
+
 def count_with_trace(elf: Path, syms: dict[str, int], timeout: float) -> list[int]:
     """Independent method: one translation block per instruction, no chaining,
-    one exec-log line per executed block, counted between the markers."""
+    one exec-log line per executed block, counted between the markers. Reads
+    QEMU 7.2's exec-log format ("Trace N: host [cs_base/pc/flags/cflags] sym")."""
     with tempfile.TemporaryDirectory() as td:
         log = Path(td) / "exec.log"
         try:
-            r = run(QEMU_BASE + ["-kernel", str(elf), "-singlestep", "-d", "exec,nochain",
-                                 "-D", str(log)],
+            r = run(QEMU_BASE + ["-kernel", str(elf)] + one_insn_per_tb_args() +
+                    ["-d", "exec,nochain", "-D", str(log)],
                     capture_output=True, text=True, timeout=timeout)
         except subprocess.TimeoutExpired:
             die(f"qemu (trace) timed out after {timeout:.0f} s")

@@ -10,21 +10,26 @@ from pathlib import Path
 from . import render_cpp, render_docs, render_golden, render_py
 from .schema import SchemaError, load
 
-ROOT = Path(__file__).resolve().parents[2]
-SCHEMA = ROOT / "protocol" / "tilde.yaml"
-GOLDEN = ROOT / "protocol" / "golden.json"
+REPO = Path(__file__).resolve().parents[2]
+STALE_GOLDEN: list[Path] = []
 
 
-def outputs() -> dict[Path, str]:
-    s = load(SCHEMA)
+def outputs(root: Path) -> dict[Path, str]:
+    """Every generated file under `root`, rendered from root/protocol/."""
+    s = load(root / "protocol" / "tilde.yaml")
     out = {
-        ROOT / "firmware/common/protocol/messages.gen.hpp": render_cpp.render_messages(s),
-        ROOT / "firmware/common/protocol/reflect.gen.hpp": render_cpp.render_reflect(s),
-        ROOT / "sdk/tilde_sdk/protocol/messages.py": render_py.render_messages(s),
-        ROOT / "docs/protocol.md": render_docs.render(s),
+        root / "firmware/common/protocol/messages.gen.hpp": render_cpp.render_messages(s),
+        root / "firmware/common/protocol/reflect.gen.hpp": render_cpp.render_reflect(s),
+        root / "sdk/tilde_sdk/protocol/messages.py": render_py.render_messages(s),
+        root / "docs/protocol.md": render_docs.render(s),
     }
-    if GOLDEN.exists():
-        out[ROOT / "firmware/test/golden.gen.hpp"] = render_golden.render(s, GOLDEN)
+    golden = root / "protocol" / "golden.json"
+    if golden.exists():
+        try:
+            out[root / "firmware/test/golden.gen.hpp"] = render_golden.render(s, golden)
+        except render_golden.GoldenStaleError as exc:
+            print(exc, file=sys.stderr)
+            STALE_GOLDEN.append(golden)
     return out
 
 
@@ -32,16 +37,18 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--check", action="store_true", help="fail if a generated file is stale; write nothing")
     ap.add_argument("--hash", action="store_true", help="print the schema hash and exit")
+    ap.add_argument("--root", type=Path, default=REPO, help="repository root (default: this checkout)")
     args = ap.parse_args()
+    root: Path = args.root.resolve()
     try:
         if args.hash:
-            print(f"0x{load(SCHEMA).hash:08X}")
+            print(f"0x{load(root / 'protocol' / 'tilde.yaml').hash:08X}")
             return 0
-        files = outputs()
+        files = outputs(root)
     except SchemaError as exc:
         print(f"protocol/tilde.yaml: {exc}", file=sys.stderr)
         return 2
-    stale = []
+    stale = list(STALE_GOLDEN)
     for path, text in files.items():
         old = path.read_text(encoding="utf-8") if path.exists() else None
         if old == text:
@@ -53,9 +60,9 @@ def main() -> int:
         else:
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text, encoding="utf-8")
-            print(f"wrote {path.relative_to(ROOT)}")
+            print(f"wrote {path.relative_to(root)}")
     if stale:
-        names = ", ".join(str(p.relative_to(ROOT)) for p in stale)
+        names = ", ".join(str(p.relative_to(root)) for p in stale)
         print(f"stale generated files: {names}\nrun `make generate` and commit the result", file=sys.stderr)
         return 1
     return 0

@@ -29,8 +29,15 @@ def _i64(v: int) -> str:
     return f"INT64_C({v})"
 
 
+class GoldenStaleError(ValueError):
+    """golden.json was made for another schema."""
+
+
 def render(s: Schema, golden_path: Path) -> str:
     g = json.loads(golden_path.read_text(encoding="utf-8"))
+    if int(g["schema_hash"], 16) != s.hash:
+        raise GoldenStaleError(f"protocol/golden.json was made for schema {g['schema_hash']}, the schema is now "
+                               f"0x{s.hash:08X}: run `make golden` and review the diff")
     by_name = {m.name: m for m in s.messages}
     o = [BANNER, "#pragma once", "", "#include <stddef.h>", "#include <stdint.h>", "",
          '#include "golden_rom.hpp"', '#include "protocol/frame.hpp"', "", "namespace golden {", "",

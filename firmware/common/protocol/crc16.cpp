@@ -12,23 +12,37 @@ constexpr uint16_t table_entry(uint16_t index) {
   return c;
 }
 
-struct Table {
-  uint16_t v[256];
-  constexpr Table() : v() {
+// kByte[i]: byte i shifted through the register. kPair[i]: the same, 8 zero bits
+// later, so two bytes take one step (slicing-by-2). Two arrays, so each index
+// is a plain offset from its own base.
+struct Tables {
+  uint16_t byte[256];
+  uint16_t pair[256];
+  constexpr Tables() : byte(), pair() {
     for (uint16_t i = 0; i < 256U; ++i) {
-      v[i] = table_entry(i);
+      byte[i] = table_entry(i);
+    }
+    for (uint16_t i = 0; i < 256U; ++i) {
+      pair[i] = static_cast<uint16_t>((byte[i] << 8U) ^ byte[byte[i] >> 8U]);
     }
   }
 };
 
-constexpr Table kTable{};
+constexpr Tables kTables{};
+constexpr const uint16_t* kByte = kTables.byte;
+constexpr const uint16_t* kPair = kTables.pair;
 
 }  // namespace
 
 uint16_t crc16_update_table(uint16_t crc, const uint8_t* data, size_t n) {
   const uint8_t* end = data + n;
-  while (data != end) {
-    crc = static_cast<uint16_t>((crc << 8U) ^ kTable.v[(crc >> 8U) ^ *data++]);
+  for (const uint8_t* pair_end = data + (n & ~static_cast<size_t>(1U)); data != pair_end; data += 2) {
+    const unsigned hi = (static_cast<unsigned>(crc) >> 8U) ^ data[0];
+    const unsigned lo = (static_cast<unsigned>(crc) & 0xFFU) ^ data[1];
+    crc = static_cast<uint16_t>(kPair[hi] ^ kByte[lo]);
+  }
+  if (data != end) {
+    crc = static_cast<uint16_t>((crc << 8U) ^ kByte[(crc >> 8U) ^ *data]);
   }
   return crc;
 }

@@ -12,7 +12,7 @@ namespace proto {
 constexpr uint16_t kCrc16Init = 0xFFFFU;
 constexpr uint16_t kCrc16Check = 0x29B1U;
 
-// Table-driven: fastest on ARM, where the 512-byte table sits in flash.
+// Table-driven, two bytes a step: fastest on ARM, where the 1 KB of tables sit in flash.
 uint16_t crc16_update_table(uint16_t crc, const uint8_t* data, size_t n);
 // Table-free byte-wise form: no RAM cost, so it is the choice on the AVR.
 uint16_t crc16_update_compact(uint16_t crc, const uint8_t* data, size_t n);

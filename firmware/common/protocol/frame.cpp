@@ -5,6 +5,32 @@
 
 namespace tilde {
 namespace proto {
+namespace {
+
+// Copies up to k non-zero bytes and returns how many; stops before a zero. Out of
+// line so the loop gets registers of its own, two bytes a step: it is the hot path.
+__attribute__((noinline)) size_t copy_until_zero(const uint8_t* src, size_t k, uint8_t* dst) {
+  size_t j = 0;
+  for (; j + 1U < k; j += 2U) {
+    const uint8_t a = src[j];
+    const uint8_t b = src[j + 1U];
+    if (a == 0U) {
+      return j;
+    }
+    dst[j] = a;
+    if (b == 0U) {
+      return j + 1U;
+    }
+    dst[j + 1U] = b;
+  }
+  if (j < k && src[j] != 0U) {
+    dst[j] = src[j];
+    ++j;
+  }
+  return j;
+}
+
+}  // namespace
 
 StreamDecoder::StreamDecoder()
     : buf_(), len_(0), code_left_(0), zero_pending_(false), discarding_(false), in_frame_(false),
@@ -22,15 +48,32 @@ size_t StreamDecoder::feed(const uint8_t* data, size_t n, FrameView& out, bool& 
   bool in_frame = in_frame_;
   size_t i = 0;
   while (i < n) {
+    if (code_left != 0U && !discarding && len < kMaxFrame) {
+      // Fast path: copy the rest of a COBS block, stopping at a delimiter. What
+      // stops it (delimiter, code byte, full buffer) is handled byte-wise below.
+      size_t k = n - i;
+      if (k > code_left) {
+        k = code_left;
+      }
+      if (k > kMaxFrame - len) {
+        k = kMaxFrame - len;
+      }
+      const size_t j = copy_until_zero(data + i, k, buf_ + len);
+      i += j;
+      len += j;
+      code_left = static_cast<uint8_t>(code_left - j);
+      if (i == n) {
+        break;
+      }
+    }
     const uint8_t b = data[i++];
     if (b == 0U) {
       if (in_frame) {
         len_ = len;
-        const bool cobs_ok = code_left == 0U;
         DecodeError e = DecodeError::NONE;
         if (discarding) {
           e = DecodeError::TOO_LONG;
-        } else if (!cobs_ok) {
+        } else if (code_left != 0U) {
           e = DecodeError::COBS;
         } else {
           e = finish(out);
@@ -45,16 +88,7 @@ size_t StreamDecoder::feed(const uint8_t* data, size_t n, FrameView& out, bool& 
           got = true;
           break;
         }
-        switch (e) {
-          case DecodeError::SHORT: ++counters_.err_short; break;
-          case DecodeError::TOO_LONG: ++counters_.err_too_long; break;
-          case DecodeError::COBS: ++counters_.err_cobs; break;
-          case DecodeError::CRC: ++counters_.err_crc; break;
-          case DecodeError::VERSION: ++counters_.err_version; break;
-          case DecodeError::UNKNOWN_ID: ++counters_.err_unknown_id; break;
-          case DecodeError::LENGTH: ++counters_.err_length; break;
-          case DecodeError::NONE: break;
-        }
+        count(e);
       }
       continue;
     }
@@ -75,12 +109,8 @@ size_t StreamDecoder::feed(const uint8_t* data, size_t n, FrameView& out, bool& 
       zero_pending = b != 0xFFU;
       continue;
     }
-    if (len >= kMaxFrame) {
-      discarding = true;
-      continue;
-    }
-    buf_[len++] = b;
-    --code_left;
+    // Data byte with the buffer full: the frame is too long.
+    discarding = true;
   }
   len_ = len;
   code_left_ = code_left;
@@ -89,6 +119,19 @@ size_t StreamDecoder::feed(const uint8_t* data, size_t n, FrameView& out, bool& 
   in_frame_ = in_frame;
   counters_.bytes += static_cast<uint32_t>(i);
   return i;
+}
+
+void StreamDecoder::count(DecodeError e) {
+  switch (e) {
+    case DecodeError::SHORT: ++counters_.err_short; break;
+    case DecodeError::TOO_LONG: ++counters_.err_too_long; break;
+    case DecodeError::COBS: ++counters_.err_cobs; break;
+    case DecodeError::CRC: ++counters_.err_crc; break;
+    case DecodeError::VERSION: ++counters_.err_version; break;
+    case DecodeError::UNKNOWN_ID: ++counters_.err_unknown_id; break;
+    case DecodeError::LENGTH: ++counters_.err_length; break;
+    case DecodeError::NONE: break;
+  }
 }
 
 DecodeError StreamDecoder::finish(FrameView& out) {

@@ -64,6 +64,7 @@ class StreamDecoder {
 
  private:
   DecodeError finish(FrameView& out);
+  void count(DecodeError e);
 
   uint8_t buf_[kMaxFrame];
   size_t len_;

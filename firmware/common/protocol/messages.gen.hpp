@@ -209,8 +209,8 @@ inline void pack(const Hello& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Hello& m) {
   if (len != Hello::kPayloadSize) { return false; }
-  m.host_protocol_version = get_u8(p); p += 1;
-  m.host_schema_hash = get_u32(p); p += 4;
+  m.host_protocol_version = get_u8(p + 0);
+  m.host_schema_hash = get_u32(p + 1);
   return true;
 }
 
@@ -243,16 +243,31 @@ inline void pack(const Info& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Info& m) {
   if (len != Info::kPayloadSize) { return false; }
-  m.board_kind = get_u8(p); p += 1;
-  m.fw_major = get_u8(p); p += 1;
-  m.fw_minor = get_u8(p); p += 1;
-  m.fw_patch = get_u8(p); p += 1;
-  m.protocol_version = get_u8(p); p += 1;
-  m.schema_hash = get_u32(p); p += 4;
-  for (size_t i = 0; i < 16; ++i) { m.board_uid[i] = get_u8(p); p += 1; }
-  m.capabilities = get_u32(p); p += 4;
-  m.status = get_u16(p); p += 2;
-  m.n_joints = get_u8(p); p += 1;
+  m.board_kind = get_u8(p + 0);
+  m.fw_major = get_u8(p + 1);
+  m.fw_minor = get_u8(p + 2);
+  m.fw_patch = get_u8(p + 3);
+  m.protocol_version = get_u8(p + 4);
+  m.schema_hash = get_u32(p + 5);
+  m.board_uid[0] = get_u8(p + 9);
+  m.board_uid[1] = get_u8(p + 10);
+  m.board_uid[2] = get_u8(p + 11);
+  m.board_uid[3] = get_u8(p + 12);
+  m.board_uid[4] = get_u8(p + 13);
+  m.board_uid[5] = get_u8(p + 14);
+  m.board_uid[6] = get_u8(p + 15);
+  m.board_uid[7] = get_u8(p + 16);
+  m.board_uid[8] = get_u8(p + 17);
+  m.board_uid[9] = get_u8(p + 18);
+  m.board_uid[10] = get_u8(p + 19);
+  m.board_uid[11] = get_u8(p + 20);
+  m.board_uid[12] = get_u8(p + 21);
+  m.board_uid[13] = get_u8(p + 22);
+  m.board_uid[14] = get_u8(p + 23);
+  m.board_uid[15] = get_u8(p + 24);
+  m.capabilities = get_u32(p + 25);
+  m.status = get_u16(p + 29);
+  m.n_joints = get_u8(p + 31);
   return true;
 }
 
@@ -269,8 +284,8 @@ inline void pack(const Ping& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Ping& m) {
   if (len != Ping::kPayloadSize) { return false; }
-  m.token = get_u32(p); p += 4;
-  m.host_time_us = get_u64(p); p += 8;
+  m.token = get_u32(p + 0);
+  m.host_time_us = get_u64(p + 4);
   return true;
 }
 
@@ -291,10 +306,10 @@ inline void pack(const Pong& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Pong& m) {
   if (len != Pong::kPayloadSize) { return false; }
-  m.token = get_u32(p); p += 4;
-  m.host_time_us = get_u64(p); p += 8;
-  m.mcu_rx_us = get_u32(p); p += 4;
-  m.mcu_tx_us = get_u32(p); p += 4;
+  m.token = get_u32(p + 0);
+  m.host_time_us = get_u64(p + 4);
+  m.mcu_rx_us = get_u32(p + 12);
+  m.mcu_tx_us = get_u32(p + 16);
   return true;
 }
 
@@ -309,7 +324,18 @@ inline void pack(const SetTargets& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, SetTargets& m) {
   if (len != SetTargets::kPayloadSize) { return false; }
-  for (size_t i = 0; i < 12; ++i) { m.target_um[i] = get_i16(p); p += 2; }
+  m.target_um[0] = get_i16(p + 0);
+  m.target_um[1] = get_i16(p + 2);
+  m.target_um[2] = get_i16(p + 4);
+  m.target_um[3] = get_i16(p + 6);
+  m.target_um[4] = get_i16(p + 8);
+  m.target_um[5] = get_i16(p + 10);
+  m.target_um[6] = get_i16(p + 12);
+  m.target_um[7] = get_i16(p + 14);
+  m.target_um[8] = get_i16(p + 16);
+  m.target_um[9] = get_i16(p + 18);
+  m.target_um[10] = get_i16(p + 20);
+  m.target_um[11] = get_i16(p + 22);
   return true;
 }
 
@@ -334,12 +360,45 @@ inline void pack(const JointState& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, JointState& m) {
   if (len != JointState::kPayloadSize) { return false; }
-  m.mcu_time_us = get_u32(p); p += 4;
-  for (size_t i = 0; i < 12; ++i) { m.position_um[i] = get_i16(p); p += 2; }
-  for (size_t i = 0; i < 12; ++i) { m.target_um[i] = get_i16(p); p += 2; }
-  for (size_t i = 0; i < 12; ++i) { m.effort[i] = get_i16(p); p += 2; }
-  m.mode = get_u8(p); p += 1;
-  m.fault_flags = get_u16(p); p += 2;
+  m.mcu_time_us = get_u32(p + 0);
+  m.position_um[0] = get_i16(p + 4);
+  m.position_um[1] = get_i16(p + 6);
+  m.position_um[2] = get_i16(p + 8);
+  m.position_um[3] = get_i16(p + 10);
+  m.position_um[4] = get_i16(p + 12);
+  m.position_um[5] = get_i16(p + 14);
+  m.position_um[6] = get_i16(p + 16);
+  m.position_um[7] = get_i16(p + 18);
+  m.position_um[8] = get_i16(p + 20);
+  m.position_um[9] = get_i16(p + 22);
+  m.position_um[10] = get_i16(p + 24);
+  m.position_um[11] = get_i16(p + 26);
+  m.target_um[0] = get_i16(p + 28);
+  m.target_um[1] = get_i16(p + 30);
+  m.target_um[2] = get_i16(p + 32);
+  m.target_um[3] = get_i16(p + 34);
+  m.target_um[4] = get_i16(p + 36);
+  m.target_um[5] = get_i16(p + 38);
+  m.target_um[6] = get_i16(p + 40);
+  m.target_um[7] = get_i16(p + 42);
+  m.target_um[8] = get_i16(p + 44);
+  m.target_um[9] = get_i16(p + 46);
+  m.target_um[10] = get_i16(p + 48);
+  m.target_um[11] = get_i16(p + 50);
+  m.effort[0] = get_i16(p + 52);
+  m.effort[1] = get_i16(p + 54);
+  m.effort[2] = get_i16(p + 56);
+  m.effort[3] = get_i16(p + 58);
+  m.effort[4] = get_i16(p + 60);
+  m.effort[5] = get_i16(p + 62);
+  m.effort[6] = get_i16(p + 64);
+  m.effort[7] = get_i16(p + 66);
+  m.effort[8] = get_i16(p + 68);
+  m.effort[9] = get_i16(p + 70);
+  m.effort[10] = get_i16(p + 72);
+  m.effort[11] = get_i16(p + 74);
+  m.mode = get_u8(p + 76);
+  m.fault_flags = get_u16(p + 77);
   return true;
 }
 
@@ -360,10 +419,32 @@ inline void pack(const Sliders& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Sliders& m) {
   if (len != Sliders::kPayloadSize) { return false; }
-  m.mcu_time_us = get_u32(p); p += 4;
-  for (size_t i = 0; i < 12; ++i) { m.raw[i] = get_u16(p); p += 2; }
-  for (size_t i = 0; i < 12; ++i) { m.joint_um[i] = get_i16(p); p += 2; }
-  m.status = get_u16(p); p += 2;
+  m.mcu_time_us = get_u32(p + 0);
+  m.raw[0] = get_u16(p + 4);
+  m.raw[1] = get_u16(p + 6);
+  m.raw[2] = get_u16(p + 8);
+  m.raw[3] = get_u16(p + 10);
+  m.raw[4] = get_u16(p + 12);
+  m.raw[5] = get_u16(p + 14);
+  m.raw[6] = get_u16(p + 16);
+  m.raw[7] = get_u16(p + 18);
+  m.raw[8] = get_u16(p + 20);
+  m.raw[9] = get_u16(p + 22);
+  m.raw[10] = get_u16(p + 24);
+  m.raw[11] = get_u16(p + 26);
+  m.joint_um[0] = get_i16(p + 28);
+  m.joint_um[1] = get_i16(p + 30);
+  m.joint_um[2] = get_i16(p + 32);
+  m.joint_um[3] = get_i16(p + 34);
+  m.joint_um[4] = get_i16(p + 36);
+  m.joint_um[5] = get_i16(p + 38);
+  m.joint_um[6] = get_i16(p + 40);
+  m.joint_um[7] = get_i16(p + 42);
+  m.joint_um[8] = get_i16(p + 44);
+  m.joint_um[9] = get_i16(p + 46);
+  m.joint_um[10] = get_i16(p + 48);
+  m.joint_um[11] = get_i16(p + 50);
+  m.status = get_u16(p + 52);
   return true;
 }
 
@@ -378,7 +459,7 @@ inline void pack(const SetMode& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, SetMode& m) {
   if (len != SetMode::kPayloadSize) { return false; }
-  m.mode = get_u8(p); p += 1;
+  m.mode = get_u8(p + 0);
   return true;
 }
 
@@ -395,8 +476,8 @@ inline void pack(const ConfigGet& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, ConfigGet& m) {
   if (len != ConfigGet::kPayloadSize) { return false; }
-  m.param = get_u16(p); p += 2;
-  m.index = get_u8(p); p += 1;
+  m.param = get_u16(p + 0);
+  m.index = get_u8(p + 2);
   return true;
 }
 
@@ -415,9 +496,9 @@ inline void pack(const ConfigSet& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, ConfigSet& m) {
   if (len != ConfigSet::kPayloadSize) { return false; }
-  m.param = get_u16(p); p += 2;
-  m.index = get_u8(p); p += 1;
-  m.value = get_i32(p); p += 4;
+  m.param = get_u16(p + 0);
+  m.index = get_u8(p + 2);
+  m.value = get_i32(p + 3);
   return true;
 }
 
@@ -436,9 +517,9 @@ inline void pack(const ConfigValue& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, ConfigValue& m) {
   if (len != ConfigValue::kPayloadSize) { return false; }
-  m.param = get_u16(p); p += 2;
-  m.index = get_u8(p); p += 1;
-  m.value = get_i32(p); p += 4;
+  m.param = get_u16(p + 0);
+  m.index = get_u8(p + 2);
+  m.value = get_i32(p + 3);
   return true;
 }
 
@@ -453,7 +534,7 @@ inline void pack(const ConfigStore& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, ConfigStore& m) {
   if (len != ConfigStore::kPayloadSize) { return false; }
-  m.action = get_u8(p); p += 1;
+  m.action = get_u8(p + 0);
   return true;
 }
 
@@ -470,8 +551,8 @@ inline void pack(const Ack& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Ack& m) {
   if (len != Ack::kPayloadSize) { return false; }
-  m.msg_id = get_u8(p); p += 1;
-  m.seq = get_u16(p); p += 2;
+  m.msg_id = get_u8(p + 0);
+  m.seq = get_u16(p + 1);
   return true;
 }
 
@@ -492,10 +573,10 @@ inline void pack(const Nack& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Nack& m) {
   if (len != Nack::kPayloadSize) { return false; }
-  m.msg_id = get_u8(p); p += 1;
-  m.seq = get_u16(p); p += 2;
-  m.error = get_u8(p); p += 1;
-  m.detail = get_u16(p); p += 2;
+  m.msg_id = get_u8(p + 0);
+  m.seq = get_u16(p + 1);
+  m.error = get_u8(p + 3);
+  m.detail = get_u16(p + 4);
   return true;
 }
 
@@ -510,7 +591,7 @@ inline void pack(const StatsGet& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, StatsGet& m) {
   if (len != StatsGet::kPayloadSize) { return false; }
-  m.port = get_u8(p); p += 1;
+  m.port = get_u8(p + 0);
   return true;
 }
 
@@ -559,24 +640,24 @@ inline void pack(const Stats& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Stats& m) {
   if (len != Stats::kPayloadSize) { return false; }
-  m.port = get_u8(p); p += 1;
-  m.uptime_us = get_u32(p); p += 4;
-  m.rx_bytes = get_u32(p); p += 4;
-  m.rx_frames = get_u32(p); p += 4;
-  m.tx_frames = get_u32(p); p += 4;
-  m.tx_dropped = get_u32(p); p += 4;
-  m.err_short = get_u32(p); p += 4;
-  m.err_too_long = get_u32(p); p += 4;
-  m.err_cobs = get_u32(p); p += 4;
-  m.err_crc = get_u32(p); p += 4;
-  m.err_version = get_u32(p); p += 4;
-  m.err_unknown_id = get_u32(p); p += 4;
-  m.err_length = get_u32(p); p += 4;
-  m.loop_hz = get_u16(p); p += 2;
-  m.loop_jitter_us = get_u16(p); p += 2;
-  m.loop_overruns = get_u32(p); p += 4;
-  m.idle_permille = get_u16(p); p += 2;
-  m.status = get_u16(p); p += 2;
+  m.port = get_u8(p + 0);
+  m.uptime_us = get_u32(p + 1);
+  m.rx_bytes = get_u32(p + 5);
+  m.rx_frames = get_u32(p + 9);
+  m.tx_frames = get_u32(p + 13);
+  m.tx_dropped = get_u32(p + 17);
+  m.err_short = get_u32(p + 21);
+  m.err_too_long = get_u32(p + 25);
+  m.err_cobs = get_u32(p + 29);
+  m.err_crc = get_u32(p + 33);
+  m.err_version = get_u32(p + 37);
+  m.err_unknown_id = get_u32(p + 41);
+  m.err_length = get_u32(p + 45);
+  m.loop_hz = get_u16(p + 49);
+  m.loop_jitter_us = get_u16(p + 51);
+  m.loop_overruns = get_u32(p + 53);
+  m.idle_permille = get_u16(p + 57);
+  m.status = get_u16(p + 59);
   return true;
 }
 
@@ -599,11 +680,11 @@ inline void pack(const Fault& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Fault& m) {
   if (len != Fault::kPayloadSize) { return false; }
-  m.mcu_time_us = get_u32(p); p += 4;
-  m.fault = get_u8(p); p += 1;
-  m.joint = get_u8(p); p += 1;
-  m.detail = get_i32(p); p += 4;
-  m.fault_flags = get_u16(p); p += 2;
+  m.mcu_time_us = get_u32(p + 0);
+  m.fault = get_u8(p + 4);
+  m.joint = get_u8(p + 5);
+  m.detail = get_i32(p + 6);
+  m.fault_flags = get_u16(p + 10);
   return true;
 }
 
@@ -618,7 +699,7 @@ inline void pack(const FaultClear& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, FaultClear& m) {
   if (len != FaultClear::kPayloadSize) { return false; }
-  m.mask = get_u16(p); p += 2;
+  m.mask = get_u16(p + 0);
   return true;
 }
 

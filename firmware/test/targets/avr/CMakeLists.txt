@@ -29,7 +29,6 @@ add_executable(tilde_tests_avr
   ${_tilde_avr_test_sources}
   ${TILDE_ROOT}/firmware/test/check_runner.cpp
   main.cpp
-  selftest_tmp.cpp  # TEMPORARY
 )
 if(TILDE_FORCE_FAIL)
   target_sources(tilde_tests_avr PRIVATE ${TILDE_ROOT}/firmware/test/targets/force_fail.cpp)

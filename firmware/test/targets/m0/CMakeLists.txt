@@ -58,7 +58,6 @@ add_executable(tilde_tests_m0
   ${_tilde_m0_tests}
   ${TILDE_ROOT}/firmware/test/check_runner.cpp
   main.cpp
-  selftest_tmp.cpp  # TEMPORARY
 )
 if(TILDE_FORCE_FAIL)
   target_sources(tilde_tests_m0 PRIVATE ${TILDE_ROOT}/firmware/test/targets/force_fail.cpp)

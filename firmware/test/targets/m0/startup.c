@@ -9,14 +9,18 @@
 #include <stdint.h>
 #include <stdlib.h>
 
+#include "m0_runtime.h"
 #include "semihost.h"
 
-extern uint32_t __StackTop;
 extern uint32_t __etext;         /* load address of .data in flash */
 extern uint32_t __data_start__;
 extern uint32_t __data_end__;
 extern uint32_t __bss_start__;
 extern uint32_t __bss_end__;
+extern uint32_t __HeapBase;
+extern uint32_t __StackTop;
+extern uint32_t __StackLimit;
+extern void* _sbrk(int incr);
 
 extern int main(void);
 extern void __libc_init_array(void);
@@ -63,6 +67,23 @@ __attribute__((section(".isr_vector"), used)) const tilde_vector_table tilde_vec
     },
 };
 
+static const uint32_t kStackPaint = 0x5AA5C33Cu;
+
+uint32_t tilde_m0_stack_reserve(void) {
+  return (uint32_t)((uintptr_t)&__StackTop - (uintptr_t)&__StackLimit);
+}
+
+uint32_t tilde_m0_stack_high_water(void) {
+  const uint32_t* p = (const uint32_t*)_sbrk(0); /* heap end: paint starts above it */
+  if (p < &__HeapBase) {
+    p = &__HeapBase;
+  }
+  while (p < &__StackTop && *p == kStackPaint) {
+    ++p;
+  }
+  return (uint32_t)((uintptr_t)&__StackTop - (uintptr_t)p);
+}
+
 __attribute__((noreturn)) void Reset_Handler(void) {
   const uint32_t* src = &__etext;
   for (uint32_t* dst = &__data_start__; dst < &__data_end__;) {
@@ -70,6 +91,12 @@ __attribute__((noreturn)) void Reset_Handler(void) {
   }
   for (uint32_t* dst = &__bss_start__; dst < &__bss_end__;) {
     *dst++ = 0u;
+  }
+  /* Paint the free RAM up to just below the current stack pointer. */
+  uint32_t* sp;
+  __asm__ volatile("mov %0, sp" : "=r"(sp));
+  for (uint32_t* p = &__HeapBase; p < sp - 16; ++p) {
+    *p = kStackPaint;
   }
   initialise_monitor_handles();
   __libc_init_array();
