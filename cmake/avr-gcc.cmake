@@ -25,14 +25,19 @@ find_program(TILDE_AVR_OBJCOPY avr-objcopy REQUIRED)
 # Compiler checks would try to link a hosted program; a static library is enough.
 set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
 
-set(_tilde_avr_common "-mmcu=${TILDE_AVR_MCU} -DF_CPU=${TILDE_AVR_F_CPU} -Os -g -ffunction-sections -fdata-sections")
+# -gdwarf-2: avr-gcc 5.4's plain -g emits stabs. -fno-tree-switch-conversion: GCC
+# turns switches into lookup tables (CSWTCH.*) in .rodata, which on AVR is copied
+# into the 8 KB of RAM; code costs flash instead.
+set(_tilde_avr_common "-mmcu=${TILDE_AVR_MCU} -DF_CPU=${TILDE_AVR_F_CPU} -Os -gdwarf-2 -ffunction-sections -fdata-sections -fno-tree-switch-conversion")
 set(CMAKE_C_FLAGS_INIT "${_tilde_avr_common}")
 set(CMAKE_ASM_FLAGS_INIT "${_tilde_avr_common}")
 set(CMAKE_CXX_FLAGS_INIT "${_tilde_avr_common} -fno-exceptions -fno-rtti -fno-threadsafe-statics -DDECIMAL_DIG=9")
 set(CMAKE_EXE_LINKER_FLAGS_INIT "-mmcu=${TILDE_AVR_MCU} -Wl,--gc-sections")
 
 # Size-optimised: -Os is in the base flags, and the default configuration is
-# MinSizeRel (GNU's Release would append -O3). -g costs no flash.
+# MinSizeRel (GNU's Release would append -O3). Debug info costs no flash.
+# Note: -DCMAKE_C(XX)_FLAGS=... replaces these defaults (-mmcu included); add
+# extra flags through CMAKE_C(XX)_FLAGS_MINSIZEREL or the targets instead.
 if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE MinSizeRel CACHE STRING "Build type" FORCE)
 endif()

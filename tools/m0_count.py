@@ -33,7 +33,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 ROOT = Path(__file__).resolve().parent.parent
 PLUGIN_SRC = ROOT / "tools" / "m0_insn_window.c"
@@ -44,8 +44,16 @@ CALIBRATION = "__empty"
 KNOWN = {"__known_loop_201": 201}
 
 QEMU_BASE = [
-    "qemu-system-arm", "-M", "microbit", "-nographic", "-monitor", "none",
-    "-serial", "none", "-semihosting-config", "enable=on,target=native",
+    "qemu-system-arm",
+    "-M",
+    "microbit",
+    "-nographic",
+    "-monitor",
+    "none",
+    "-serial",
+    "none",
+    "-semihosting-config",
+    "enable=on,target=native",
 ]
 
 
@@ -54,15 +62,25 @@ def die(msg: str) -> NoReturn:
     sys.exit(1)
 
 
-def run(cmd: list[str], **kw) -> subprocess.CompletedProcess:
+def run(cmd: list[str], **kw: Any) -> subprocess.CompletedProcess[str]:
     return subprocess.run(cmd, check=False, **kw)
 
 
 def build(build_dir: Path) -> None:
     if not (build_dir / "build.ninja").exists():
-        r = run(["cmake", "-S", str(ROOT), "-B", str(build_dir), "-G", "Ninja",
-                 f"-DCMAKE_TOOLCHAIN_FILE={ROOT / 'cmake' / 'arm-none-eabi.cmake'}"],
-                stdout=subprocess.DEVNULL)
+        r = run(
+            [
+                "cmake",
+                "-S",
+                str(ROOT),
+                "-B",
+                str(build_dir),
+                "-G",
+                "Ninja",
+                f"-DCMAKE_TOOLCHAIN_FILE={ROOT / 'cmake' / 'arm-none-eabi.cmake'}",
+            ],
+            stdout=subprocess.DEVNULL,
+        )
         if r.returncode != 0:
             die("cmake configure failed")
     r = run(["ninja", "-C", str(build_dir), "tilde_bench_m0"], stdout=subprocess.DEVNULL)
@@ -75,8 +93,7 @@ def plugin(build_dir: Path) -> Path:
     if not so.exists() or so.stat().st_mtime < PLUGIN_SRC.stat().st_mtime:
         cc = os.environ.get("HOST_CC") or shutil.which("cc") or shutil.which("gcc") or "cc"
         build_dir.mkdir(parents=True, exist_ok=True)
-        r = run([cc, "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC",
-                 "-o", str(so), str(PLUGIN_SRC)])
+        r = run([cc, "-O2", "-Wall", "-Wextra", "-Werror", "-shared", "-fPIC", "-o", str(so), str(PLUGIN_SRC)])
         if r.returncode != 0:
             die(f"compiling {PLUGIN_SRC} failed")
     return so
@@ -114,8 +131,7 @@ def count_with_plugin(elf: Path, so: Path, syms: dict[str, int], timeout: float)
         out = Path(td) / "windows.txt"
         arg = f"{so},begin={syms[BEGIN_SYM]:#x},end={syms[END_SYM]:#x},out={out}"
         try:
-            r = run(QEMU_BASE + ["-kernel", str(elf), "-plugin", arg],
-                    capture_output=True, text=True, timeout=timeout)
+            r = run([*QEMU_BASE, "-kernel", str(elf), "-plugin", arg], capture_output=True, text=True, timeout=timeout)
         except subprocess.TimeoutExpired:
             die(f"qemu timed out after {timeout:.0f} s")
         if r.returncode != 0:
@@ -145,9 +161,12 @@ def count_with_trace(elf: Path, syms: dict[str, int], timeout: float) -> list[in
     with tempfile.TemporaryDirectory() as td:
         log = Path(td) / "exec.log"
         try:
-            r = run(QEMU_BASE + ["-kernel", str(elf)] + one_insn_per_tb_args() +
-                    ["-d", "exec,nochain", "-D", str(log)],
-                    capture_output=True, text=True, timeout=timeout)
+            r = run(
+                [*QEMU_BASE, "-kernel", str(elf), *one_insn_per_tb_args(), "-d", "exec,nochain", "-D", str(log)],
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+            )
         except subprocess.TimeoutExpired:
             die(f"qemu (trace) timed out after {timeout:.0f} s")
         if r.returncode != 0:
@@ -177,8 +196,9 @@ def main() -> int:
     ap.add_argument("--no-build", action="store_true", help="do not configure/build first")
     ap.add_argument("--raw", action="store_true", help="also print raw window counts")
     ap.add_argument("--all", action="store_true", help="also print the internal __ regions")
-    ap.add_argument("--cross-check", action="store_true",
-                    help="recount with a -singlestep exec trace and require equality")
+    ap.add_argument(
+        "--cross-check", action="store_true", help="recount with a -singlestep exec trace and require equality"
+    )
     ap.add_argument("--timeout", type=float, default=120.0)
     a = ap.parse_args()
 
@@ -210,7 +230,7 @@ def main() -> int:
 
     base = windows[0]
     ok = True
-    for name, raw in zip(names, windows):
+    for name, raw in zip(names, windows, strict=False):
         n = raw - base
         if name in KNOWN and n != KNOWN[name]:
             print(f"m0_count: self-check {name} counted {n}, expected {KNOWN[name]}", file=sys.stderr)

@@ -62,7 +62,7 @@ def _frame(name: str, cls: type[Message], seq: int, fields: dict[str, Any]) -> d
 
 def _raw_frame(body: bytes) -> bytes:
     """A frame with a valid CRC over an arbitrary body."""
-    return cobs.encode(body + crc16(body).to_bytes(2, "little")) + b"\x00"
+    return bytes(cobs.encode(body + crc16(body).to_bytes(2, "little"))) + b"\x00"
 
 
 def main() -> None:
@@ -74,14 +74,21 @@ def main() -> None:
     frames.append(_frame("joint_state_zero", js, 0, _values(js, rng, "zero")))
     frames.append(_frame("joint_state_min", js, 0xFFFF, _values(js, rng, "min")))
     frames.append(_frame("joint_state_max", js, 0x8000, _values(js, rng, "max")))
-    frames.append(_frame("joint_state_typical", js, 42, {
-        "mcu_time_us": 123456789,
-        "position_um": [1000 + 1500 * i for i in range(12)],
-        "target_um": [1010 + 1500 * i for i in range(12)],
-        "effort": [(-1) ** i * 80 * i for i in range(12)],
-        "mode": int(m.Mode.POSITION),
-        "fault_flags": 0,
-    }))
+    frames.append(
+        _frame(
+            "joint_state_typical",
+            js,
+            42,
+            {
+                "mcu_time_us": 123456789,
+                "position_um": [1000 + 1500 * i for i in range(12)],
+                "target_um": [1010 + 1500 * i for i in range(12)],
+                "effort": [(-1) ** i * 80 * i for i in range(12)],
+                "mode": int(m.Mode.POSITION),
+                "fault_flags": 0,
+            },
+        )
+    )
     frames.append(_frame("ping_max_time", m.Ping, 1, _values(m.Ping, rng, "max")))
 
     ok_targets = encode(m.SetTargets(target_um=(5000,) * 12), 9)
@@ -95,18 +102,32 @@ def main() -> None:
         {"name": "short_header_only", "wire": _raw_frame(b"\x01\x10")[:].hex(), "error": "short"},
         {"name": "cobs_truncated_block", "wire": "051122" + "00", "error": "cobs"},
         {"name": "wrong_version", "wire": _raw_frame(b"\x02" + body_ok[1:-2]).hex(), "error": "version"},
-        {"name": "unknown_id", "wire": _raw_frame(bytes([m.PROTOCOL_VERSION, 0xEE, 0, 0]) + b"\x01\x02").hex(),
-         "error": "unknown_id"},
+        {
+            "name": "unknown_id",
+            "wire": _raw_frame(bytes([m.PROTOCOL_VERSION, 0xEE, 0, 0]) + b"\x01\x02").hex(),
+            "error": "unknown_id",
+        },
         {"name": "wrong_length", "wire": encode_payload(m.SetMode.ID, 3, b"\x01\x02").hex(), "error": "length"},
-        {"name": "max_size_wrong_length", "wire": encode_payload(m.SetTargets.ID, 4, big_payload).hex(), "error": "length"},
-        {"name": "one_over_max", "wire": _raw_frame(bytes([m.PROTOCOL_VERSION, m.SetTargets.ID, 0, 0]) + big_payload + b"\x07")
-         .hex(), "error": "too_long"},
-        {"name": "garbage_no_zero_600", "wire": (bytes((i % 250) + 3 for i in range(600)) + b"\x00").hex(), "error": "too_long"},
+        {
+            "name": "max_size_wrong_length",
+            "wire": encode_payload(m.SetTargets.ID, 4, big_payload).hex(),
+            "error": "length",
+        },
+        {
+            "name": "one_over_max",
+            "wire": _raw_frame(bytes([m.PROTOCOL_VERSION, m.SetTargets.ID, 0, 0]) + big_payload + b"\x07").hex(),
+            "error": "too_long",
+        },
+        {
+            "name": "garbage_no_zero_600",
+            "wire": (bytes((i % 250) + 3 for i in range(600)) + b"\x00").hex(),
+            "error": "too_long",
+        },
     ]
     doc = {
         "about": "Golden vectors of the Tilde protocol. C++ (firmware/test/test_golden.cpp) and Python "
-                 "(sdk/tests/test_golden.py) check every vector byte for byte. Regenerate with `make golden` only when the "
-                 "wire format changes, and review the diff.",
+        "(sdk/tests/test_golden.py) check every vector byte for byte. Regenerate with `make golden` only when the "
+        "wire format changes, and review the diff.",
         "schema_hash": f"0x{m.SCHEMA_HASH:08X}",
         "crc_check": {"algorithm": "CRC-16/CCITT-FALSE", "input": "123456789", "value": f"0x{crc16(b'123456789'):04X}"},
         "cobs": [{"name": n, "decoded": d.hex(), "encoded": cobs.encode(d).hex()} for n, d in COBS_CASES],

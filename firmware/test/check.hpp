@@ -4,7 +4,11 @@
 #pragma once
 
 #if defined(TILDE_TEST_DOCTEST)
-#include <doctest/doctest.h>
+#if __has_include(<doctest/doctest.h>)
+#include <doctest/doctest.h>  // Debian's doctest-dev
+#else
+#include <doctest.h>  // PlatformIO's doctest/doctest library
+#endif
 #else
 
 namespace tilde_test {

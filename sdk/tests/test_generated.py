@@ -25,8 +25,13 @@ def _copy_tree(dst: Path) -> Path:
 
 
 def _check(root: Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "tools.protogen", "--check", "--root", str(root)],
-                          cwd=ROOT, capture_output=True, text=True, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "tools.protogen", "--check", "--root", str(root)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
 
 
 def test_generated_files_are_fresh() -> None:
@@ -41,9 +46,15 @@ def test_compiled_hash_is_the_schema_hash() -> None:
 @pytest.mark.parametrize(
     ("old", "new"),
     [
-        ("{name: target_um, type: i16, count: 12, unit: um, doc: \"actuator", "{name: target_um, type: i32, count: 12, unit: um, doc: \"actuator"),
-        ("{name: mcu_time_us, type: u32, unit: us}\n      - {name: position_um", "{name: mcu_time_ms, type: u32, unit: us}\n      - {name: position_um"),
-        ("unit: um, doc: \"actuator positions", "unit: mm, doc: \"actuator positions"),
+        (
+            '{name: target_um, type: i16, count: 12, unit: um, doc: "actuator',
+            '{name: target_um, type: i32, count: 12, unit: um, doc: "actuator',
+        ),
+        (
+            "{name: mcu_time_us, type: u32, unit: us}\n      - {name: position_um",
+            "{name: mcu_time_ms, type: u32, unit: us}\n      - {name: position_um",
+        ),
+        ('unit: um, doc: "actuator positions', 'unit: mm, doc: "actuator positions'),
         ("max: 20000, default: 19000", "max: 20000, default: 18000"),
     ],
     ids=["type", "name", "unit", "param-default"],

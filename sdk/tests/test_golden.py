@@ -10,7 +10,7 @@ import pytest
 from cobs import cobs
 
 from tilde_sdk.protocol import SCHEMA_HASH, StreamDecoder, crc16, encode
-from tilde_sdk.protocol.messages import MESSAGES
+from tilde_sdk.protocol.messages import MESSAGES, SetMode
 
 GOLDEN: dict[str, Any] = json.loads((Path(__file__).resolve().parents[2] / "protocol" / "golden.json").read_text())
 BY_NAME = {cls.NAME: cls for cls in MESSAGES.values()}
@@ -65,7 +65,7 @@ def test_reject_vector(vec: dict[str, str]) -> None:
     assert dec.counters.errors == 1
     assert getattr(dec.counters, vec["error"]) == 1
     # The next valid frame still arrives.
-    good = BY_NAME["SET_MODE"](mode=1)
+    good = SetMode(mode=1)
     assert [p.message for p in dec.feed(encode(good, 1))] == [good]
 
 

@@ -9,8 +9,18 @@ from tilde_sdk.protocol.messages import BoardKind, Info
 
 
 def _info(version: int = PROTOCOL_VERSION, schema: int = SCHEMA_HASH) -> Info:
-    return Info(board_kind=BoardKind.DELTAHAND, fw_major=0, fw_minor=3, fw_patch=1, protocol_version=version,
-                schema_hash=schema, board_uid=(7,) * 16, capabilities=1, status=0, n_joints=12)
+    return Info(
+        board_kind=BoardKind.DELTAHAND,
+        fw_major=0,
+        fw_minor=3,
+        fw_patch=1,
+        protocol_version=version,
+        schema_hash=schema,
+        board_uid=(7,) * 16,
+        capabilities=1,
+        status=0,
+        n_joints=12,
+    )
 
 
 def test_matching_info_is_accepted() -> None:

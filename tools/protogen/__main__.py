@@ -55,7 +55,9 @@ def main() -> int:
             continue
         if args.check:
             stale.append(path)
-            diff = difflib.unified_diff((old or "").splitlines(), text.splitlines(), str(path), "regenerated", lineterm="", n=1)
+            diff = difflib.unified_diff(
+                (old or "").splitlines(), text.splitlines(), str(path), "regenerated", lineterm="", n=1
+            )
             sys.stderr.write("\n".join(list(diff)[:20]) + "\n")
         else:
             path.parent.mkdir(parents=True, exist_ok=True)

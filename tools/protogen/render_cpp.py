@@ -42,8 +42,11 @@ def _pack(m: Message) -> list[str]:
         elif f.count <= UNROLL:
             out += [f"  {_get_at(f, f'm.{f.name}[{i}]', off + i * size)}" for i in range(f.count)]
         else:
-            out.append(f"  for (size_t i = 0; i < {f.count}; ++i) {{ {_get_at(f, f'm.{f.name}[i]', off)} }}".replace(
-                f"p + {off})", f"p + {off} + i * {size})"))
+            out.append(
+                f"  for (size_t i = 0; i < {f.count}; ++i) {{ {_get_at(f, f'm.{f.name}[i]', off)} }}".replace(
+                    f"p + {off})", f"p + {off} + i * {size})"
+                )
+            )
         off += f.size
     if not m.fields:
         out.append("  (void)p; (void)m;")
@@ -53,8 +56,19 @@ def _pack(m: Message) -> list[str]:
 
 
 def render_messages(s: Schema) -> str:
-    o: list[str] = [BANNER, "#pragma once", "", "#include <stddef.h>", "#include <stdint.h>", "",
-                    '#include "protocol/wire.hpp"', "", "namespace tilde {", "namespace proto {", ""]
+    o: list[str] = [
+        BANNER,
+        "#pragma once",
+        "",
+        "#include <stddef.h>",
+        "#include <stdint.h>",
+        "",
+        '#include "protocol/wire.hpp"',
+        "",
+        "namespace tilde {",
+        "namespace proto {",
+        "",
+    ]
     o += [
         f"constexpr uint8_t kProtocolVersion = {s.protocol_version};",
         f"constexpr uint32_t kSchemaHash = 0x{s.hash:08X}UL;",
@@ -84,7 +98,10 @@ def render_messages(s: Schema) -> str:
         o.append(f"// {b.doc}")
         o.append(f"namespace {_snake(b.name)} {{")
         suffix = "UL" if SCALARS[b.type][0] > 2 else "U"
-        o += [f"constexpr {SCALARS[b.type][1]} {v.name} = static_cast<{SCALARS[b.type][1]}>(1{suffix} << {v.value});" for v in b.bits]
+        o += [
+            f"constexpr {SCALARS[b.type][1]} {v.name} = static_cast<{SCALARS[b.type][1]}>(1{suffix} << {v.value});"
+            for v in b.bits
+        ]
         o.append(f"}}  // namespace {_snake(b.name)}")
         o.append("")
     o.append("namespace msg_id {")
@@ -98,7 +115,11 @@ def render_messages(s: Schema) -> str:
         o.append(f"  static constexpr size_t kPayloadSize = {m.payload_size};")
         for f in m.fields:
             arr = f"[{f.count}]" if f.count > 1 else ""
-            note = " ".join(x for x in [f.unit and f"[{f.unit}]", f.enum and f"enum {f.enum}", f.bitfield and f"bits {f.bitfield}"] if x)
+            note = " ".join(
+                x
+                for x in [f.unit and f"[{f.unit}]", f.enum and f"enum {f.enum}", f.bitfield and f"bits {f.bitfield}"]
+                if x
+            )
             o.append(f"  {SCALARS[f.type][1]} {f.name}{arr};" + (f"  // {note}" if note else ""))
         o.append("};")
         o += _pack(m)
@@ -120,33 +141,45 @@ def render_messages(s: Schema) -> str:
 
 
 def _params(s: Schema) -> list[str]:
-    o = ["// CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).",
-         "namespace param {"]
+    o = ["// CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).", "namespace param {"]
     o += [f"constexpr uint16_t {p.name} = {p.id};" for p in s.params]
-    o += ["}  // namespace param", "",
-          "constexpr uint8_t kBoardDeltaHand = 1U;",
-          "constexpr uint8_t kBoardTeleHand = 2U;", "",
-          "struct ParamInfo {",
-          "  uint16_t id;",
-          "  uint8_t boards;  // kBoard* bits",
-          "  bool per_joint;",
-          "  bool read_only;",
-          "  int32_t min;",
-          "  int32_t max;",
-          "};", "",
-          "// Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.",
-          "inline bool param_info(uint16_t id, ParamInfo& out) {",
-          "  switch (id) {"]
+    o += [
+        "}  // namespace param",
+        "",
+        "constexpr uint8_t kBoardDeltaHand = 1U;",
+        "constexpr uint8_t kBoardTeleHand = 2U;",
+        "",
+        "struct ParamInfo {",
+        "  uint16_t id;",
+        "  uint8_t boards;  // kBoard* bits",
+        "  bool per_joint;",
+        "  bool read_only;",
+        "  int32_t min;",
+        "  int32_t max;",
+        "};",
+        "",
+        "// Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.",
+        "inline bool param_info(uint16_t id, ParamInfo& out) {",
+        "  switch (id) {",
+    ]
     for p in s.params:
         bits = " | ".join(f"kBoard{'DeltaHand' if b == 'deltahand' else 'TeleHand'}" for b in p.boards)
         o.append(f"    case param::{p.name}:")
-        o.append(f"      out = ParamInfo{{param::{p.name}, static_cast<uint8_t>({bits}), {str(p.per_joint).lower()}, "
-                 f"{str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};")
+        o.append(
+            f"      out = ParamInfo{{param::{p.name}, static_cast<uint8_t>({bits}), {str(p.per_joint).lower()}, "
+            f"{str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};"
+        )
         o.append("      return true;")
-    o += ["    default:", "      return false;", "  }", "}", "",
-          "// Default value of a parameter (per joint where the default is a list).",
-          "inline int32_t param_default(uint16_t id, uint8_t index) {",
-          "  switch (id) {"]
+    o += [
+        "    default:",
+        "      return false;",
+        "  }",
+        "}",
+        "",
+        "// Default value of a parameter (per joint where the default is a list).",
+        "inline int32_t param_default(uint16_t id, uint8_t index) {",
+        "  switch (id) {",
+    ]
     for p in s.params:
         o.append(f"    case param::{p.name}:")
         if len(p.default) == 1:
@@ -169,8 +202,17 @@ def _i32(v: int) -> str:
 
 def render_reflect(s: Schema) -> str:
     """Flat int64 views of every message, for tests and the ctypes helper."""
-    o: list[str] = [BANNER, "// Flat views of messages as int64 arrays in schema order (tests, fuzzing, the ctypes helper).",
-                    "#pragma once", "", '#include "protocol/messages.gen.hpp"', "", "namespace tilde {", "namespace proto {", ""]
+    o: list[str] = [
+        BANNER,
+        "// Flat views of messages as int64 arrays in schema order (tests, fuzzing, the ctypes helper).",
+        "#pragma once",
+        "",
+        '#include "protocol/messages.gen.hpp"',
+        "",
+        "namespace tilde {",
+        "namespace proto {",
+        "",
+    ]
     maxv = max(m.n_values for m in s.messages)
     o.append(f"constexpr size_t kMaxValues = {maxv};")
     o.append("")
@@ -181,7 +223,9 @@ def render_reflect(s: Schema) -> str:
             if f.count == 1:
                 o.append(f"  v[{i}] = static_cast<int64_t>(m.{f.name});")
             else:
-                o.append(f"  for (size_t i = 0; i < {f.count}; ++i) {{ v[{i} + i] = static_cast<int64_t>(m.{f.name}[i]); }}")
+                o.append(
+                    f"  for (size_t i = 0; i < {f.count}; ++i) {{ v[{i} + i] = static_cast<int64_t>(m.{f.name}[i]); }}"
+                )
             i += f.count
         o.append(f"  return {i};")
         o.append("}")
@@ -192,7 +236,9 @@ def render_reflect(s: Schema) -> str:
             if f.count == 1:
                 o.append(f"  m.{f.name} = static_cast<{ct}>(v[{i}]);")
             else:
-                o.append(f"  for (size_t i = 0; i < {f.count}; ++i) {{ m.{f.name}[i] = static_cast<{ct}>(v[{i} + i]); }}")
+                o.append(
+                    f"  for (size_t i = 0; i < {f.count}; ++i) {{ m.{f.name}[i] = static_cast<{ct}>(v[{i} + i]); }}"
+                )
             i += f.count
         o.append("}")
         o.append("")

@@ -21,8 +21,16 @@ def _message(m: Message) -> list[str]:
     if m.fields:
         o.append("")
         for f in m.fields:
-            extra = ", ".join(x for x in [f.unit and f"[{f.unit}]", f.enum and f"enum {f.enum}", f.bitfield and f"bits {f.bitfield}",
-                                          f.count > 1 and f"{f.count} values"] if x)
+            extra = ", ".join(
+                x
+                for x in [
+                    f.unit and f"[{f.unit}]",
+                    f.enum and f"enum {f.enum}",
+                    f.bitfield and f"bits {f.bitfield}",
+                    f.count > 1 and f"{f.count} values",
+                ]
+                if x
+            )
             o.append(f"    {f.name}: {extra + ('. ' if extra else '')}{f.doc}".rstrip())
     o.append('    """')
     o.append("")
@@ -49,7 +57,7 @@ def _message(m: Message) -> list[str]:
     o.append("")
     o.append("    @classmethod")
     o.append(f"    def unpack(cls, payload: bytes) -> {m.camel}:")
-    o.append(f"        v = cls.STRUCT.unpack(payload)")
+    o.append("        v = cls.STRUCT.unpack(payload)")
     parts = []
     i = 0
     for f in m.fields:
@@ -60,16 +68,26 @@ def _message(m: Message) -> list[str]:
 
 
 def render_messages(s: Schema) -> str:
-    o = [BANNER, "from __future__ import annotations", "", "import enum", "import struct", "from dataclasses import dataclass",
-         "from typing import ClassVar", "", "from .base import FieldSpec, Message, ParamSpec", "",
-         f"PROTOCOL_VERSION = {s.protocol_version}",
-         f"SCHEMA_HASH = 0x{s.hash:08X}",
-         f"HEADER_SIZE = {HEADER_SIZE}",
-         f"CRC_SIZE = {CRC_SIZE}",
-         f"MAX_PAYLOAD = {s.max_payload}",
-         f"MAX_FRAME = {s.max_frame}",
-         f"MAX_ENCODED = {s.max_encoded}",
-         f"N_JOINTS = {s.n_joints}"]
+    o = [
+        BANNER,
+        "from __future__ import annotations",
+        "",
+        "import enum",
+        "import struct",
+        "from dataclasses import dataclass",
+        "from typing import ClassVar",
+        "",
+        "from .base import FieldSpec, Message, ParamSpec",
+        "",
+        f"PROTOCOL_VERSION = {s.protocol_version}",
+        f"SCHEMA_HASH = 0x{s.hash:08X}",
+        f"HEADER_SIZE = {HEADER_SIZE}",
+        f"CRC_SIZE = {CRC_SIZE}",
+        f"MAX_PAYLOAD = {s.max_payload}",
+        f"MAX_FRAME = {s.max_frame}",
+        f"MAX_ENCODED = {s.max_encoded}",
+        f"N_JOINTS = {s.n_joints}",
+    ]
     for e in s.enums:
         o += ["", "", f"class {e.name}(enum.IntEnum):", f'    """{e.doc}"""', ""]
         o += [f"    {v.name} = {v.value}" + (f"  # {v.doc}" if v.doc else "") for v in e.values]
@@ -85,14 +103,19 @@ def render_messages(s: Schema) -> str:
     o += ["}", "", "PARAMS: dict[int, ParamSpec] = {"]
     for p in s.params:
         default = p.default if len(p.default) > 1 else p.default[0]
-        o.append(f'    {p.id}: ParamSpec("{p.name}", {p.id}, {tuple(p.boards)!r}, {p.per_joint}, {p.min}, {p.max}, {default!r}, '
-                 f'"{p.unit}", {p.read_only}, {p.doc!r}),')
+        o.append(
+            f'    {p.id}: ParamSpec("{p.name}", {p.id}, {tuple(p.boards)!r}, {p.per_joint}, {p.min}, {p.max}, '
+            f'{default!r}, "{p.unit}", {p.read_only}, {p.doc!r}),'
+        )
     o += ["}", ""]
     o += ["ENUMS: dict[str, type[enum.IntEnum]] = {" + ", ".join(f'"{e.name}": {e.name}' for e in s.enums) + "}", ""]
-    o += ["__all__ = [", '    "CRC_SIZE", "ENUMS", "HEADER_SIZE", "MAX_ENCODED", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGES",',
-          '    "N_JOINTS", "PARAMS", "PROTOCOL_VERSION", "ParamId", "SCHEMA_HASH",']
+    o += [
+        "__all__ = [",
+        '    "CRC_SIZE", "ENUMS", "HEADER_SIZE", "MAX_ENCODED", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGES",',
+        '    "N_JOINTS", "PARAMS", "PROTOCOL_VERSION", "ParamId", "SCHEMA_HASH",',
+    ]
     names = [e.name for e in s.enums] + [b.name for b in s.bitfields] + [m.camel for m in s.messages]
     for i in range(0, len(names), 8):
-        o.append("    " + " ".join(f'"{n}",' for n in names[i:i + 8]))
+        o.append("    " + " ".join(f'"{n}",' for n in names[i : i + 8]))
     o += ["]", ""]
     return "\n".join(o)

@@ -198,7 +198,8 @@ def load(path: Path) -> Schema:
     for name, e in (raw.get("enums") or {}).items():
         where = f"enum {name}"
         vals = tuple(
-            EnumValue(_ident(v["name"], where), int(v["value"]), str(v.get("doc", ""))) for v in _req(e, "values", where)
+            EnumValue(_ident(v["name"], where), int(v["value"]), str(v.get("doc", "")))
+            for v in _req(e, "values", where)
         )
         _unique([v.name for v in vals], where)
         _unique([v.value for v in vals], where)
@@ -206,7 +207,9 @@ def load(path: Path) -> Schema:
     for name, b in (raw.get("bitfields") or {}).items():
         where = f"bitfield {name}"
         btype = str(_req(b, "type", where))
-        bits = tuple(EnumValue(_ident(v["name"], where), int(v["bit"]), str(v.get("doc", ""))) for v in _req(b, "bits", where))
+        bits = tuple(
+            EnumValue(_ident(v["name"], where), int(v["bit"]), str(v.get("doc", ""))) for v in _req(b, "bits", where)
+        )
         _unique([v.name for v in bits], where)
         _unique([v.value for v in bits], where)
         for v in bits:
@@ -237,19 +240,25 @@ def load(path: Path) -> Schema:
                 raise SchemaError(f"{fw}: enum {en} is {s.enum(en).type}, field is {ftype}")
             if bf is not None and bf not in bitfield_names:
                 raise SchemaError(f"{fw}: unknown bitfield {bf}")
-            fields.append(Field(_ident(f["name"], fw), ftype, count, str(f.get("unit", "")), str(f.get("doc", "")), en, bf))
+            fields.append(
+                Field(_ident(f["name"], fw), ftype, count, str(f.get("unit", "")), str(f.get("doc", "")), en, bf)
+            )
         _unique([f.name for f in fields], where)
         dirs = tuple(m.get("dir", []))
         if not dirs or not set(dirs) <= DIRECTIONS:
             raise SchemaError(f"{where}: dir must be a non-empty subset of {sorted(DIRECTIONS)}")
-        msg = Message(_ident(m["name"], where), int(_req(m, "id", where)), dirs, str(m.get("doc", "")).strip(), tuple(fields))
+        msg = Message(
+            _ident(m["name"], where), int(_req(m, "id", where)), dirs, str(m.get("doc", "")).strip(), tuple(fields)
+        )
         if not 1 <= msg.id <= 255:
             raise SchemaError(f"{where}: id must be 1..255")
         if msg.payload_size > s.max_payload:
             raise SchemaError(f"{where}: payload {msg.payload_size} B exceeds max_payload {s.max_payload}")
         s.messages.append(msg)
     _unique([m.name for m in s.messages], "messages")
-    _unique([m.camel for m in s.messages] + sorted(enum_names | bitfield_names), "type names (messages, enums, bitfields)")
+    _unique(
+        [m.camel for m in s.messages] + sorted(enum_names | bitfield_names), "type names (messages, enums, bitfields)"
+    )
     _unique([m.id for m in s.messages], "message ids")
 
     for p in raw.get("params") or []:
@@ -260,9 +269,16 @@ def load(path: Path) -> Schema:
         if isinstance(default, list) and (not per_joint or len(defaults) != s.n_joints):
             raise SchemaError(f"{where}: a list default needs per_joint and {s.n_joints} values")
         param = Param(
-            _ident(p["name"], where), int(_req(p, "id", where)), tuple(_req(p, "boards", where)), per_joint,
-            int(_req(p, "min", where)), int(_req(p, "max", where)), defaults, str(p.get("unit", "")),
-            bool(p.get("read_only", False)), str(p.get("doc", "")),
+            _ident(p["name"], where),
+            int(_req(p, "id", where)),
+            tuple(_req(p, "boards", where)),
+            per_joint,
+            int(_req(p, "min", where)),
+            int(_req(p, "max", where)),
+            defaults,
+            str(p.get("unit", "")),
+            bool(p.get("read_only", False)),
+            str(p.get("doc", "")),
         )
         if not set(param.boards) <= BOARDS:
             raise SchemaError(f"{where}: boards must be a subset of {sorted(BOARDS)}")

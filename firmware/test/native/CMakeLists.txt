@@ -23,3 +23,21 @@ target_link_libraries(tilde_proto_host PRIVATE tilde_common)
 add_executable(tilde_bench_native bench_native.cpp)
 target_compile_options(tilde_bench_native PRIVATE ${TILDE_WARNINGS})
 target_link_libraries(tilde_bench_native PRIVATE tilde_common)
+
+# The Feather board layer cannot be built here (no SAMD core in Debian); compiling
+# it against a stand-in Arduino.h still catches type and warning errors.
+file(GLOB TILDE_DELTAHAND_SOURCES ${TILDE_ROOT}/firmware/deltahand_feather/*.cpp)
+add_library(deltahand_compile_check OBJECT ${TILDE_DELTAHAND_SOURCES})
+target_include_directories(deltahand_compile_check PRIVATE ${TILDE_ROOT}/firmware/test/fake_arduino ${TILDE_COMMON_INCLUDE})
+target_compile_options(deltahand_compile_check PRIVATE ${TILDE_WARNINGS})
+
+# The file set `pio test -e native` builds: every file at the root of test_dir plus
+# all of common/, with PlatformIO's doctest main. Catches a layout PlatformIO would reject.
+file(GLOB TILDE_PIO_TEST_SOURCES ${TILDE_ROOT}/firmware/test/*.cpp)
+file(GLOB_RECURSE TILDE_PIO_COMMON_SOURCES ${TILDE_ROOT}/firmware/common/*.cpp)
+add_executable(tilde_tests_pio_layout ${TILDE_PIO_TEST_SOURCES} ${TILDE_PIO_COMMON_SOURCES})
+target_compile_definitions(tilde_tests_pio_layout PRIVATE TILDE_TEST_DOCTEST TILDE_PIO_DOCTEST_MAIN)
+target_include_directories(tilde_tests_pio_layout PRIVATE ${TILDE_TEST_INCLUDE} ${TILDE_COMMON_INCLUDE} ${DOCTEST_INCLUDE})
+target_compile_options(tilde_tests_pio_layout PRIVATE ${TILDE_WARNINGS})
+# PlatformIO's runner ignores the exit code (no-exitcode); here a failure must fail.
+add_test(NAME pio_layout_tests COMMAND tilde_tests_pio_layout --no-exitcode=false)

@@ -113,10 +113,9 @@ class Message:
         for f in self.FIELDS:
             v = getattr(self, f.name)
             items = (v,) if f.count == 1 else v
-            if f.count > 1:
-                if not isinstance(v, (tuple, list)) or len(v) != f.count:
-                    n = len(v) if isinstance(v, (tuple, list)) else "not a sequence"
-                    return FieldValueError(self.NAME, f.name, v, f"needs {f.count} values, got {n}")
+            if f.count > 1 and (not isinstance(v, (tuple, list)) or len(v) != f.count):
+                n = len(v) if isinstance(v, (tuple, list)) else "not a sequence"
+                return FieldValueError(self.NAME, f.name, v, f"needs {f.count} values, got {n}")
             lo, hi = f.range
             for k, item in enumerate(items):
                 where = f"{f.name}[{k}]" if f.count > 1 else f.name

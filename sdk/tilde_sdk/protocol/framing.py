@@ -82,7 +82,7 @@ def encode_payload(msg_id: int, seq: int, payload: bytes) -> bytes:
     if not 0 <= msg_id <= 0xFF:
         raise FrameError(f"message id {msg_id} does not fit u8")
     body = _HEADER.pack(PROTOCOL_VERSION, msg_id, seq) + payload
-    return cobs.encode(body + crc16(body).to_bytes(2, "little")) + b"\x00"
+    return bytes(cobs.encode(body + crc16(body).to_bytes(2, "little"))) + b"\x00"
 
 
 def encode(message: Message, seq: int) -> bytes:
@@ -139,7 +139,7 @@ class StreamDecoder:
                     self._reject(DecodeError.TOO_LONG)
                     self._discarding = False
                 continue
-            if self._discarding or len(chunk) > MAX_FRAME + 1 and _cobs_overflows(chunk):
+            if self._discarding or (len(chunk) > MAX_FRAME + 1 and _cobs_overflows(chunk)):
                 self._discarding = False
                 self._reject(DecodeError.TOO_LONG)
                 continue

@@ -1,0 +1,76 @@
+# Tilde: one entry point for building, testing and benchmarking everything.
+#   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
+#   make bench [B=g]   benchmarks, all groups or one (protocol)
+#   make generate      re-render protocol/tilde.yaml into C++, Python and docs
+#   make golden        rewrite protocol/golden.json after a deliberate wire change
+# `make test` runs `make setup` first; system packages come from .ci/install-deps.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+PY := .venv/bin/python
+NATIVE := build/native
+JOBS ?= $(shell nproc)
+B ?= all
+BENCH_GROUPS := protocol
+
+.PHONY: setup generate golden check-generated lint native avr m0 fuzz pytest test bench demo clean \
+        $(addprefix bench-,$(BENCH_GROUPS)) firmware
+
+setup: .venv/.stamp
+.venv/.stamp: requirements-dev.txt sdk/pyproject.toml
+	@tools/check_deps.sh
+	python3 -m venv .venv
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -r requirements-dev.txt
+	$(PY) -m pip install -q --no-deps -e sdk
+	touch $@
+
+generate: setup
+	$(PY) -m tools.protogen
+
+golden: setup
+	$(PY) -m tools.protogen
+	$(PY) tools/make_golden.py
+	$(PY) -m tools.protogen
+
+check-generated: setup
+	$(PY) -m tools.protogen --check
+
+lint: setup
+	$(PY) -m ruff check sdk tools bench
+	$(PY) -m mypy
+
+native: setup
+	cmake -S . -B $(NATIVE) -G Ninja -DCMAKE_BUILD_TYPE=Release > /dev/null
+	ninja -C $(NATIVE)
+	ctest --test-dir $(NATIVE) --output-on-failure
+
+avr: native
+	tools/run_avr_tests.sh
+	tools/run_avr_tests.sh --expect-fail
+
+m0: setup
+	tools/run_m0_tests.sh
+	tools/run_m0_tests.sh --expect-fail
+
+fuzz: setup
+	tools/run_fuzz.sh
+
+pytest: native
+	TILDE_PROTO_HOST=$(CURDIR)/$(NATIVE)/firmware/test/native/libtilde_proto_host.so $(PY) -m pytest -q sdk/tests
+
+test: check-generated lint native avr m0 fuzz pytest
+	@echo "make test: all suites passed"
+
+bench: $(if $(filter all,$(B)),$(addprefix bench-,$(BENCH_GROUPS)),bench-$(B))
+
+bench-protocol: native
+	$(PY) bench/protocol_py.py
+	$(NATIVE)/firmware/test/native/tilde_bench_native
+	$(PY) tools/m0_count.py
+
+demo: native
+	$(PY) -m tilde_sdk.demo
+
+clean:
+	rm -rf build .venv
