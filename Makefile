@@ -46,8 +46,8 @@ native: setup
 	ctest --test-dir $(NATIVE) --output-on-failure
 
 avr: native
-	tools/run_avr_tests.sh
-	tools/run_avr_tests.sh --expect-fail
+	tools/run_avr_tests.sh --split
+	tools/run_avr_tests.sh --split --expect-fail
 
 m0: setup
 	tools/run_m0_tests.sh

@@ -52,7 +52,7 @@ TEST_CASE("cobs decode rejects malformed blocks") {
 TEST_CASE("cobs round-trips random data with zero runs") {
   test_util::Rng rng(99U);
   for (int round = 0; round < 40; ++round) {
-    const size_t len = rng.next() % 400U;
+    const size_t len = static_cast<size_t>(rng.next() % 400UL);
     for (size_t i = 0; i < len; ++i) {
       const uint8_t r = rng.byte();
       g_dec[i] = r < 64U ? 0U : r;

@@ -15,7 +15,7 @@ TEST_CASE("crc16 table and compact forms agree and update incrementally") {
   test_util::Rng rng(7U);
   uint8_t buf[64];
   for (int round = 0; round < 50; ++round) {
-    const size_t n = rng.next() % sizeof buf;
+    const size_t n = static_cast<size_t>(rng.next() % sizeof buf);
     for (size_t i = 0; i < n; ++i) {
       buf[i] = rng.byte();
     }

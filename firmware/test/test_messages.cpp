@@ -58,8 +58,8 @@ TEST_CASE("JOINT_STATE packs extremes and unpacks them exactly") {
 }
 
 TEST_CASE("payload sizes come from the schema and fit the frame") {
-  CHECK_EQ(payload_size(msg_id::JOINT_STATE), 79);
-  CHECK_EQ(payload_size(msg_id::SET_TARGETS), 24);
+  CHECK_EQ(payload_size(msg_id::kJointState), 79);
+  CHECK_EQ(payload_size(msg_id::kSetTargets), 24);
   CHECK_EQ(payload_size(0xEE), -1);
   CHECK_EQ(payload_size(0x00), -1);
   for (unsigned id = 0; id < 256U; ++id) {
@@ -74,13 +74,13 @@ TEST_CASE("enums validate and params carry their limits") {
   CHECK_FALSE(is_valid_mode(4));
   CHECK(is_valid_fault_code(0));
   ParamInfo info;
-  REQUIRE(param_info(param::TARGET_MAX_UM, info));
+  REQUIRE(param_info(param::kTargetMaxUm, info));
   CHECK_EQ(info.min, 0);
   CHECK_EQ(info.max, 20000);
   CHECK(info.per_joint);
   CHECK_EQ(info.boards, kBoardDeltaHand);
-  CHECK_EQ(param_default(param::TARGET_MAX_UM, 3), 19000);
-  CHECK_EQ(param_default(param::CAL_JOINT_MAP, 0), 6);
-  CHECK_EQ(param_default(param::CAL_JOINT_MAP, 11), 10);
+  CHECK_EQ(param_default(param::kTargetMaxUm, 3), 19000);
+  CHECK_EQ(param_default(param::kCalJointMap, 0), 6);
+  CHECK_EQ(param_default(param::kCalJointMap, 11), 10);
   CHECK_FALSE(param_info(0xFFFF, info));
 }

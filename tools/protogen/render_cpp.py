@@ -104,8 +104,9 @@ def render_messages(s: Schema) -> str:
         ]
         o.append(f"}}  // namespace {_snake(b.name)}")
         o.append("")
+    # kCamel names: upper-case ones like PING collide with avr/io.h register macros.
     o.append("namespace msg_id {")
-    o += [f"constexpr uint8_t {m.name} = 0x{m.id:02X};" for m in s.messages]
+    o += [f"constexpr uint8_t k{m.camel} = 0x{m.id:02X};" for m in s.messages]
     o.append("}  // namespace msg_id")
     o.append("")
     for m in s.messages:
@@ -142,7 +143,7 @@ def render_messages(s: Schema) -> str:
 
 def _params(s: Schema) -> list[str]:
     o = ["// CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).", "namespace param {"]
-    o += [f"constexpr uint16_t {p.name} = {p.id};" for p in s.params]
+    o += [f"constexpr uint16_t {_kcamel(p.name)} = {p.id};" for p in s.params]
     o += [
         "}  // namespace param",
         "",
@@ -164,9 +165,9 @@ def _params(s: Schema) -> list[str]:
     ]
     for p in s.params:
         bits = " | ".join(f"kBoard{'DeltaHand' if b == 'deltahand' else 'TeleHand'}" for b in p.boards)
-        o.append(f"    case param::{p.name}:")
+        o.append(f"    case param::{_kcamel(p.name)}:")
         o.append(
-            f"      out = ParamInfo{{param::{p.name}, static_cast<uint8_t>({bits}), {str(p.per_joint).lower()}, "
+            f"      out = ParamInfo{{param::{_kcamel(p.name)}, static_cast<uint8_t>({bits}), {str(p.per_joint).lower()}, "
             f"{str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};"
         )
         o.append("      return true;")
@@ -181,7 +182,7 @@ def _params(s: Schema) -> list[str]:
         "  switch (id) {",
     ]
     for p in s.params:
-        o.append(f"    case param::{p.name}:")
+        o.append(f"    case param::{_kcamel(p.name)}:")
         if len(p.default) == 1:
             o.append("      (void)index;")
             o.append(f"      return {_i32(p.default[0])};")
@@ -272,6 +273,11 @@ def render_reflect(s: Schema) -> str:
         o.append("    }")
     o += ["    default:", "      return -1;", "  }", "}", "", "}  // namespace proto", "}  // namespace tilde", ""]
     return "\n".join(o)
+
+
+def _kcamel(name: str) -> str:
+    """STREAM_HZ -> kStreamHz."""
+    return "k" + "".join(p.capitalize() for p in name.split("_"))
 
 
 def _snake(name: str) -> str:

@@ -109,13 +109,10 @@ def render_messages(s: Schema) -> str:
         )
     o += ["}", ""]
     o += ["ENUMS: dict[str, type[enum.IntEnum]] = {" + ", ".join(f'"{e.name}": {e.name}' for e in s.enums) + "}", ""]
-    o += [
-        "__all__ = [",
-        '    "CRC_SIZE", "ENUMS", "HEADER_SIZE", "MAX_ENCODED", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGES",',
-        '    "N_JOINTS", "PARAMS", "PROTOCOL_VERSION", "ParamId", "SCHEMA_HASH",',
-    ]
-    names = [e.name for e in s.enums] + [b.name for b in s.bitfields] + [m.camel for m in s.messages]
-    for i in range(0, len(names), 8):
-        o.append("    " + " ".join(f'"{n}",' for n in names[i : i + 8]))
+    names = ["CRC_SIZE", "ENUMS", "HEADER_SIZE", "MAX_ENCODED", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGES", "N_JOINTS"]
+    names += ["PARAMS", "PROTOCOL_VERSION", "SCHEMA_HASH", "ParamId"]
+    names += [e.name for e in s.enums] + [b.name for b in s.bitfields] + [m.camel for m in s.messages]
+    # isort-style order (constants, then classes), as ruff's RUF022 expects.
+    o += ["__all__ = ["] + [f'    "{n}",' for n in sorted(names, key=lambda n: (not n.isupper(), n))]
     o += ["]", ""]
     return "\n".join(o)

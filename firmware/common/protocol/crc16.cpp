@@ -1,5 +1,7 @@
 #include "protocol/crc16.hpp"
 
+#include "platform/rom.hpp"
+
 namespace tilde {
 namespace proto {
 namespace {
@@ -28,7 +30,8 @@ struct Tables {
   }
 };
 
-constexpr Tables kTables{};
+// In flash on every target (1 KB would be an eighth of the AVR's RAM).
+constexpr Tables kTables TILDE_ROM{};
 constexpr const uint16_t* kByte = kTables.byte;
 constexpr const uint16_t* kPair = kTables.pair;
 
@@ -39,10 +42,10 @@ uint16_t crc16_update_table(uint16_t crc, const uint8_t* data, size_t n) {
   for (const uint8_t* pair_end = data + (n & ~static_cast<size_t>(1U)); data != pair_end; data += 2) {
     const unsigned hi = (static_cast<unsigned>(crc) >> 8U) ^ data[0];
     const unsigned lo = (static_cast<unsigned>(crc) & 0xFFU) ^ data[1];
-    crc = static_cast<uint16_t>(kPair[hi] ^ kByte[lo]);
+    crc = static_cast<uint16_t>(rom_u16(&kPair[hi]) ^ rom_u16(&kByte[lo]));
   }
   if (data != end) {
-    crc = static_cast<uint16_t>((crc << 8U) ^ kByte[(crc >> 8U) ^ *data]);
+    crc = static_cast<uint16_t>((crc << 8U) ^ rom_u16(&kByte[(crc >> 8U) ^ *data]));
   }
   return crc;
 }

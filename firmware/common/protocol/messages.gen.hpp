@@ -176,24 +176,24 @@ constexpr uint16_t CONFIG_DIRTY = static_cast<uint16_t>(1U << 3);
 }  // namespace status
 
 namespace msg_id {
-constexpr uint8_t HELLO = 0x01;
-constexpr uint8_t INFO = 0x02;
-constexpr uint8_t PING = 0x03;
-constexpr uint8_t PONG = 0x04;
-constexpr uint8_t SET_TARGETS = 0x10;
-constexpr uint8_t JOINT_STATE = 0x11;
-constexpr uint8_t SLIDERS = 0x12;
-constexpr uint8_t SET_MODE = 0x20;
-constexpr uint8_t CONFIG_GET = 0x21;
-constexpr uint8_t CONFIG_SET = 0x22;
-constexpr uint8_t CONFIG_VALUE = 0x23;
-constexpr uint8_t CONFIG_STORE = 0x24;
-constexpr uint8_t ACK = 0x30;
-constexpr uint8_t NACK = 0x31;
-constexpr uint8_t STATS_GET = 0x32;
-constexpr uint8_t STATS = 0x33;
-constexpr uint8_t FAULT = 0x40;
-constexpr uint8_t FAULT_CLEAR = 0x41;
+constexpr uint8_t kHello = 0x01;
+constexpr uint8_t kInfo = 0x02;
+constexpr uint8_t kPing = 0x03;
+constexpr uint8_t kPong = 0x04;
+constexpr uint8_t kSetTargets = 0x10;
+constexpr uint8_t kJointState = 0x11;
+constexpr uint8_t kSliders = 0x12;
+constexpr uint8_t kSetMode = 0x20;
+constexpr uint8_t kConfigGet = 0x21;
+constexpr uint8_t kConfigSet = 0x22;
+constexpr uint8_t kConfigValue = 0x23;
+constexpr uint8_t kConfigStore = 0x24;
+constexpr uint8_t kAck = 0x30;
+constexpr uint8_t kNack = 0x31;
+constexpr uint8_t kStatsGet = 0x32;
+constexpr uint8_t kStats = 0x33;
+constexpr uint8_t kFault = 0x40;
+constexpr uint8_t kFaultClear = 0x41;
 }  // namespace msg_id
 
 // HELLO (0x01, h2d): Opens a session; the board answers INFO.
@@ -749,27 +749,27 @@ inline int payload_size(uint8_t id) {
 
 // CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).
 namespace param {
-constexpr uint16_t STREAM_HZ = 1;
-constexpr uint16_t TWIN_ENABLE = 2;
-constexpr uint16_t TWIN_HZ = 3;
-constexpr uint16_t HOST_BAUD = 4;
-constexpr uint16_t KP = 10;
-constexpr uint16_t KI = 11;
-constexpr uint16_t KD = 12;
-constexpr uint16_t DEADBAND_UM = 13;
-constexpr uint16_t MAX_EFFORT = 14;
-constexpr uint16_t TARGET_MIN_UM = 15;
-constexpr uint16_t TARGET_MAX_UM = 16;
-constexpr uint16_t SLEW_UM_PER_S = 17;
-constexpr uint16_t WATCHDOG_MS = 18;
-constexpr uint16_t WATCHDOG_ACTION = 19;
-constexpr uint16_t STALL_MS = 20;
-constexpr uint16_t CAL_RAW_MIN = 30;
-constexpr uint16_t CAL_RAW_MAX = 31;
-constexpr uint16_t CAL_INVERT = 32;
-constexpr uint16_t CAL_JOINT_MAP = 33;
-constexpr uint16_t FILTER_CUTOFF_HZ = 34;
-constexpr uint16_t DEADBAND_COUNTS = 35;
+constexpr uint16_t kStreamHz = 1;
+constexpr uint16_t kTwinEnable = 2;
+constexpr uint16_t kTwinHz = 3;
+constexpr uint16_t kHostBaud = 4;
+constexpr uint16_t kKp = 10;
+constexpr uint16_t kKi = 11;
+constexpr uint16_t kKd = 12;
+constexpr uint16_t kDeadbandUm = 13;
+constexpr uint16_t kMaxEffort = 14;
+constexpr uint16_t kTargetMinUm = 15;
+constexpr uint16_t kTargetMaxUm = 16;
+constexpr uint16_t kSlewUmPerS = 17;
+constexpr uint16_t kWatchdogMs = 18;
+constexpr uint16_t kWatchdogAction = 19;
+constexpr uint16_t kStallMs = 20;
+constexpr uint16_t kCalRawMin = 30;
+constexpr uint16_t kCalRawMax = 31;
+constexpr uint16_t kCalInvert = 32;
+constexpr uint16_t kCalJointMap = 33;
+constexpr uint16_t kFilterCutoffHz = 34;
+constexpr uint16_t kDeadbandCounts = 35;
 }  // namespace param
 
 constexpr uint8_t kBoardDeltaHand = 1U;
@@ -787,68 +787,68 @@ struct ParamInfo {
 // Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.
 inline bool param_info(uint16_t id, ParamInfo& out) {
   switch (id) {
-    case param::STREAM_HZ:
-      out = ParamInfo{param::STREAM_HZ, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(2000)};
+    case param::kStreamHz:
+      out = ParamInfo{param::kStreamHz, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(2000)};
       return true;
-    case param::TWIN_ENABLE:
-      out = ParamInfo{param::TWIN_ENABLE, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1)};
+    case param::kTwinEnable:
+      out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1)};
       return true;
-    case param::TWIN_HZ:
-      out = ParamInfo{param::TWIN_HZ, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(1000)};
+    case param::kTwinHz:
+      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(1000)};
       return true;
-    case param::HOST_BAUD:
-      out = ParamInfo{param::HOST_BAUD, static_cast<uint8_t>(kBoardTeleHand), false, true, INT32_C(9600), INT32_C(2000000)};
+    case param::kHostBaud:
+      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, true, INT32_C(9600), INT32_C(2000000)};
       return true;
-    case param::KP:
-      out = ParamInfo{param::KP, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
+    case param::kKp:
+      out = ParamInfo{param::kKp, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
       return true;
-    case param::KI:
-      out = ParamInfo{param::KI, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
+    case param::kKi:
+      out = ParamInfo{param::kKi, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
       return true;
-    case param::KD:
-      out = ParamInfo{param::KD, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
+    case param::kKd:
+      out = ParamInfo{param::kKd, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
       return true;
-    case param::DEADBAND_UM:
-      out = ParamInfo{param::DEADBAND_UM, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(2000)};
+    case param::kDeadbandUm:
+      out = ParamInfo{param::kDeadbandUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(2000)};
       return true;
-    case param::MAX_EFFORT:
-      out = ParamInfo{param::MAX_EFFORT, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
+    case param::kMaxEffort:
+      out = ParamInfo{param::kMaxEffort, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
       return true;
-    case param::TARGET_MIN_UM:
-      out = ParamInfo{param::TARGET_MIN_UM, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
+    case param::kTargetMinUm:
+      out = ParamInfo{param::kTargetMinUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
       return true;
-    case param::TARGET_MAX_UM:
-      out = ParamInfo{param::TARGET_MAX_UM, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
+    case param::kTargetMaxUm:
+      out = ParamInfo{param::kTargetMaxUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
       return true;
-    case param::SLEW_UM_PER_S:
-      out = ParamInfo{param::SLEW_UM_PER_S, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(200000)};
+    case param::kSlewUmPerS:
+      out = ParamInfo{param::kSlewUmPerS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(200000)};
       return true;
-    case param::WATCHDOG_MS:
-      out = ParamInfo{param::WATCHDOG_MS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
+    case param::kWatchdogMs:
+      out = ParamInfo{param::kWatchdogMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
       return true;
-    case param::WATCHDOG_ACTION:
-      out = ParamInfo{param::WATCHDOG_ACTION, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1)};
+    case param::kWatchdogAction:
+      out = ParamInfo{param::kWatchdogAction, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1)};
       return true;
-    case param::STALL_MS:
-      out = ParamInfo{param::STALL_MS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
+    case param::kStallMs:
+      out = ParamInfo{param::kStallMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
       return true;
-    case param::CAL_RAW_MIN:
-      out = ParamInfo{param::CAL_RAW_MIN, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
+    case param::kCalRawMin:
+      out = ParamInfo{param::kCalRawMin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
       return true;
-    case param::CAL_RAW_MAX:
-      out = ParamInfo{param::CAL_RAW_MAX, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
+    case param::kCalRawMax:
+      out = ParamInfo{param::kCalRawMax, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
       return true;
-    case param::CAL_INVERT:
-      out = ParamInfo{param::CAL_INVERT, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1)};
+    case param::kCalInvert:
+      out = ParamInfo{param::kCalInvert, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1)};
       return true;
-    case param::CAL_JOINT_MAP:
-      out = ParamInfo{param::CAL_JOINT_MAP, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(11)};
+    case param::kCalJointMap:
+      out = ParamInfo{param::kCalJointMap, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(11)};
       return true;
-    case param::FILTER_CUTOFF_HZ:
-      out = ParamInfo{param::FILTER_CUTOFF_HZ, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(500)};
+    case param::kFilterCutoffHz:
+      out = ParamInfo{param::kFilterCutoffHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(500)};
       return true;
-    case param::DEADBAND_COUNTS:
-      out = ParamInfo{param::DEADBAND_COUNTS, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16)};
+    case param::kDeadbandCounts:
+      out = ParamInfo{param::kDeadbandCounts, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16)};
       return true;
     default:
       return false;
@@ -858,61 +858,61 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
 // Default value of a parameter (per joint where the default is a list).
 inline int32_t param_default(uint16_t id, uint8_t index) {
   switch (id) {
-    case param::STREAM_HZ:
+    case param::kStreamHz:
       (void)index;
       return INT32_C(200);
-    case param::TWIN_ENABLE:
+    case param::kTwinEnable:
       (void)index;
       return INT32_C(0);
-    case param::TWIN_HZ:
+    case param::kTwinHz:
       (void)index;
       return INT32_C(500);
-    case param::HOST_BAUD:
+    case param::kHostBaud:
       (void)index;
       return INT32_C(1000000);
-    case param::KP:
+    case param::kKp:
       (void)index;
       return INT32_C(400);
-    case param::KI:
+    case param::kKi:
       (void)index;
       return INT32_C(0);
-    case param::KD:
+    case param::kKd:
       (void)index;
       return INT32_C(0);
-    case param::DEADBAND_UM:
+    case param::kDeadbandUm:
       (void)index;
       return INT32_C(20);
-    case param::MAX_EFFORT:
+    case param::kMaxEffort:
       (void)index;
       return INT32_C(1000);
-    case param::TARGET_MIN_UM:
+    case param::kTargetMinUm:
       (void)index;
       return INT32_C(1000);
-    case param::TARGET_MAX_UM:
+    case param::kTargetMaxUm:
       (void)index;
       return INT32_C(19000);
-    case param::SLEW_UM_PER_S:
+    case param::kSlewUmPerS:
       (void)index;
       return INT32_C(50000);
-    case param::WATCHDOG_MS:
+    case param::kWatchdogMs:
       (void)index;
       return INT32_C(200);
-    case param::WATCHDOG_ACTION:
+    case param::kWatchdogAction:
       (void)index;
       return INT32_C(0);
-    case param::STALL_MS:
+    case param::kStallMs:
       (void)index;
       return INT32_C(500);
-    case param::CAL_RAW_MIN:
+    case param::kCalRawMin:
       (void)index;
       return INT32_C(0);
-    case param::CAL_RAW_MAX:
+    case param::kCalRawMax:
       (void)index;
       return INT32_C(1023);
-    case param::CAL_INVERT:
+    case param::kCalInvert:
       (void)index;
       return INT32_C(0);
-    case param::CAL_JOINT_MAP:
+    case param::kCalJointMap:
       switch (index) {
         case 0: return INT32_C(6);
         case 1: return INT32_C(8);
@@ -927,10 +927,10 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
         case 10: return INT32_C(11);
         default: return INT32_C(10);
       }
-    case param::FILTER_CUTOFF_HZ:
+    case param::kFilterCutoffHz:
       (void)index;
       return INT32_C(30);
-    case param::DEADBAND_COUNTS:
+    case param::kDeadbandCounts:
       (void)index;
       return INT32_C(1);
     default:
