@@ -29,7 +29,7 @@ generate: setup
 	$(PY) -m tools.protogen
 
 golden: setup
-	$(PY) -m tools.protogen
+	$(PY) -m tools.protogen --no-golden
 	$(PY) tools/make_golden.py
 	$(PY) -m tools.protogen
 

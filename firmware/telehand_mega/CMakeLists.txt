@@ -4,5 +4,5 @@
 #   ninja -C build/avr telehand        # -> build/avr/firmware/telehand_mega/telehand.{elf,hex}
 include(${CMAKE_SOURCE_DIR}/cmake/arduino_avr_core.cmake)
 
-tilde_arduino_sketch(telehand main.cpp)
+tilde_arduino_sketch(telehand main.cpp adc_sampler.cpp ${TILDE_COMMON_SOURCES})
 target_include_directories(telehand PRIVATE ${TILDE_COMMON_INCLUDE})

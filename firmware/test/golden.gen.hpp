@@ -10,7 +10,7 @@
 
 namespace golden {
 
-constexpr uint32_t kSchemaHash = 0x1D9E882DUL;
+constexpr uint32_t kSchemaHash = 0x0D16E20DUL;
 constexpr uint16_t kCrcCheck = 0x29B1U;
 
 struct CobsVector {

@@ -14,7 +14,7 @@ REPO = Path(__file__).resolve().parents[2]
 STALE_GOLDEN: list[Path] = []
 
 
-def outputs(root: Path) -> dict[Path, str]:
+def outputs(root: Path, golden: bool = True) -> dict[Path, str]:
     """Every generated file under `root`, rendered from root/protocol/."""
     s = load(root / "protocol" / "tilde.yaml")
     out = {
@@ -23,13 +23,13 @@ def outputs(root: Path) -> dict[Path, str]:
         root / "sdk/tilde_sdk/protocol/messages.py": render_py.render_messages(s),
         root / "docs/protocol.md": render_docs.render(s),
     }
-    golden = root / "protocol" / "golden.json"
-    if golden.exists():
+    golden_json = root / "protocol" / "golden.json"
+    if golden and golden_json.exists():
         try:
-            out[root / "firmware/test/golden.gen.hpp"] = render_golden.render(s, golden)
+            out[root / "firmware/test/golden.gen.hpp"] = render_golden.render(s, golden_json)
         except render_golden.GoldenStaleError as exc:
             print(exc, file=sys.stderr)
-            STALE_GOLDEN.append(golden)
+            STALE_GOLDEN.append(golden_json)
     return out
 
 
@@ -37,6 +37,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--check", action="store_true", help="fail if a generated file is stale; write nothing")
     ap.add_argument("--hash", action="store_true", help="print the schema hash and exit")
+    ap.add_argument("--no-golden", action="store_true", help="skip the golden header (used by `make golden`)")
     ap.add_argument("--root", type=Path, default=REPO, help="repository root (default: this checkout)")
     args = ap.parse_args()
     root: Path = args.root.resolve()
@@ -44,7 +45,7 @@ def main() -> int:
         if args.hash:
             print(f"0x{load(root / 'protocol' / 'tilde.yaml').hash:08X}")
             return 0
-        files = outputs(root)
+        files = outputs(root, golden=not args.no_golden)
     except SchemaError as exc:
         print(f"protocol/tilde.yaml: {exc}", file=sys.stderr)
         return 2
@@ -65,7 +66,8 @@ def main() -> int:
             print(f"wrote {path.relative_to(root)}")
     if stale:
         names = ", ".join(str(p.relative_to(root)) for p in stale)
-        print(f"stale generated files: {names}\nrun `make generate` and commit the result", file=sys.stderr)
+        fix = "make golden" if STALE_GOLDEN else "make generate"
+        print(f"stale generated files: {names}\nrun `{fix}` and commit the result", file=sys.stderr)
         return 1
     return 0
 

@@ -99,7 +99,7 @@ def render_messages(s: Schema) -> str:
         o.append(f"namespace {_snake(b.name)} {{")
         suffix = "UL" if SCALARS[b.type][0] > 2 else "U"
         o += [
-            f"constexpr {SCALARS[b.type][1]} {v.name} = static_cast<{SCALARS[b.type][1]}>(1{suffix} << {v.value});"
+            f"constexpr {SCALARS[b.type][1]} {_kcamel(v.name)} = static_cast<{SCALARS[b.type][1]}>(1{suffix} << {v.value});"
             for v in b.bits
         ]
         o.append(f"}}  // namespace {_snake(b.name)}")

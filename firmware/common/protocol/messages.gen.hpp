@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x1D9E882DUL;
+constexpr uint32_t kSchemaHash = 0x0D16E20DUL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -159,20 +159,20 @@ inline bool is_valid_port(uint8_t v) {
 
 // Capability bits in INFO.
 namespace capability {
-constexpr uint32_t JOINT_STATE = static_cast<uint32_t>(1UL << 0);
-constexpr uint32_t SLIDERS = static_cast<uint32_t>(1UL << 1);
-constexpr uint32_t TWIN_SOURCE = static_cast<uint32_t>(1UL << 2);
-constexpr uint32_t TWIN_SINK = static_cast<uint32_t>(1UL << 3);
-constexpr uint32_t PERSISTENT_CONFIG = static_cast<uint32_t>(1UL << 4);
-constexpr uint32_t VIRTUAL = static_cast<uint32_t>(1UL << 5);
+constexpr uint32_t kJointState = static_cast<uint32_t>(1UL << 0);
+constexpr uint32_t kSliders = static_cast<uint32_t>(1UL << 1);
+constexpr uint32_t kTwinSource = static_cast<uint32_t>(1UL << 2);
+constexpr uint32_t kTwinSink = static_cast<uint32_t>(1UL << 3);
+constexpr uint32_t kPersistentConfig = static_cast<uint32_t>(1UL << 4);
+constexpr uint32_t kVirtual = static_cast<uint32_t>(1UL << 5);
 }  // namespace capability
 
 // Status bits in INFO and STATS.
 namespace status {
-constexpr uint16_t CALIBRATION_DEFAULTS = static_cast<uint16_t>(1U << 0);
-constexpr uint16_t TWIN_ENABLED = static_cast<uint16_t>(1U << 1);
-constexpr uint16_t FAULT_LATCHED = static_cast<uint16_t>(1U << 2);
-constexpr uint16_t CONFIG_DIRTY = static_cast<uint16_t>(1U << 3);
+constexpr uint16_t kCalibrationDefaults = static_cast<uint16_t>(1U << 0);
+constexpr uint16_t kTwinEnabled = static_cast<uint16_t>(1U << 1);
+constexpr uint16_t kFaultLatched = static_cast<uint16_t>(1U << 2);
+constexpr uint16_t kConfigDirty = static_cast<uint16_t>(1U << 3);
 }  // namespace status
 
 namespace msg_id {
@@ -749,7 +749,8 @@ inline int payload_size(uint8_t id) {
 
 // CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).
 namespace param {
-constexpr uint16_t kStreamHz = 1;
+constexpr uint16_t kStateHz = 1;
+constexpr uint16_t kSlidersHz = 5;
 constexpr uint16_t kTwinEnable = 2;
 constexpr uint16_t kTwinHz = 3;
 constexpr uint16_t kHostBaud = 4;
@@ -770,6 +771,9 @@ constexpr uint16_t kCalInvert = 32;
 constexpr uint16_t kCalJointMap = 33;
 constexpr uint16_t kFilterCutoffHz = 34;
 constexpr uint16_t kDeadbandCounts = 35;
+constexpr uint16_t kScanHz = 36;
+constexpr uint16_t kOversample = 37;
+constexpr uint16_t kSliderPin = 38;
 }  // namespace param
 
 constexpr uint8_t kBoardDeltaHand = 1U;
@@ -787,14 +791,17 @@ struct ParamInfo {
 // Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.
 inline bool param_info(uint16_t id, ParamInfo& out) {
   switch (id) {
-    case param::kStreamHz:
-      out = ParamInfo{param::kStreamHz, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(2000)};
+    case param::kStateHz:
+      out = ParamInfo{param::kStateHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1000)};
+      return true;
+    case param::kSlidersHz:
+      out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
       return true;
     case param::kTwinEnable:
       out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1)};
       return true;
     case param::kTwinHz:
-      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(1000)};
+      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(2500)};
       return true;
     case param::kHostBaud:
       out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, true, INT32_C(9600), INT32_C(2000000)};
@@ -850,6 +857,15 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
     case param::kDeadbandCounts:
       out = ParamInfo{param::kDeadbandCounts, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16)};
       return true;
+    case param::kScanHz:
+      out = ParamInfo{param::kScanHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(100), INT32_C(2500)};
+      return true;
+    case param::kOversample:
+      out = ParamInfo{param::kOversample, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(1), INT32_C(4)};
+      return true;
+    case param::kSliderPin:
+      out = ParamInfo{param::kSliderPin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(15)};
+      return true;
     default:
       return false;
   }
@@ -858,15 +874,18 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
 // Default value of a parameter (per joint where the default is a list).
 inline int32_t param_default(uint16_t id, uint8_t index) {
   switch (id) {
-    case param::kStreamHz:
+    case param::kStateHz:
       (void)index;
       return INT32_C(200);
+    case param::kSlidersHz:
+      (void)index;
+      return INT32_C(1000);
     case param::kTwinEnable:
       (void)index;
       return INT32_C(0);
     case param::kTwinHz:
       (void)index;
-      return INT32_C(500);
+      return INT32_C(1000);
     case param::kHostBaud:
       (void)index;
       return INT32_C(1000000);
@@ -929,10 +948,31 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
       }
     case param::kFilterCutoffHz:
       (void)index;
-      return INT32_C(30);
+      return INT32_C(40);
     case param::kDeadbandCounts:
       (void)index;
       return INT32_C(1);
+    case param::kScanHz:
+      (void)index;
+      return INT32_C(2000);
+    case param::kOversample:
+      (void)index;
+      return INT32_C(1);
+    case param::kSliderPin:
+      switch (index) {
+        case 0: return INT32_C(0);
+        case 1: return INT32_C(1);
+        case 2: return INT32_C(2);
+        case 3: return INT32_C(3);
+        case 4: return INT32_C(4);
+        case 5: return INT32_C(5);
+        case 6: return INT32_C(8);
+        case 7: return INT32_C(9);
+        case 8: return INT32_C(10);
+        case 9: return INT32_C(11);
+        case 10: return INT32_C(12);
+        default: return INT32_C(13);
+      }
     default:
       (void)index;
       return 0;

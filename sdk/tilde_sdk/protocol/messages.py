@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x1D9E882D
+SCHEMA_HASH = 0x0D16E20D
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -108,7 +108,8 @@ class Status(enum.IntFlag):
 class ParamId(enum.IntEnum):
     """CONFIG parameter ids."""
 
-    STREAM_HZ = 1
+    STATE_HZ = 1
+    SLIDERS_HZ = 5
     TWIN_ENABLE = 2
     TWIN_HZ = 3
     HOST_BAUD = 4
@@ -129,6 +130,9 @@ class ParamId(enum.IntEnum):
     CAL_JOINT_MAP = 33
     FILTER_CUTOFF_HZ = 34
     DEADBAND_COUNTS = 35
+    SCAN_HZ = 36
+    OVERSAMPLE = 37
+    SLIDER_PIN = 38
 
 
 @dataclass(slots=True)
@@ -849,9 +853,10 @@ MESSAGES: dict[int, type[Message]] = {
 }
 
 PARAMS: dict[int, ParamSpec] = {
-    1: ParamSpec("STREAM_HZ", 1, ('deltahand', 'telehand'), False, 0, 2000, 200, "Hz", False, 'JOINT_STATE/SLIDERS stream rate; 0 stops the stream'),
+    1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 200, "Hz", False, 'JOINT_STATE stream rate; 0 stops the stream'),
+    5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream'),
     2: ParamSpec("TWIN_ENABLE", 2, ('deltahand', 'telehand'), False, 0, 1, 0, "", False, 'TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)'),
-    3: ParamSpec("TWIN_HZ", 3, ('telehand',), False, 10, 1000, 500, "Hz", False, 'twin forwarding rate'),
+    3: ParamSpec("TWIN_HZ", 3, ('telehand',), False, 10, 2500, 1000, "Hz", False, 'twin forwarding rate, at most SCAN_HZ'),
     4: ParamSpec("HOST_BAUD", 4, ('telehand',), False, 9600, 2000000, 1000000, "baud", True, 'host link baud rate'),
     10: ParamSpec("KP", 10, ('deltahand',), True, 0, 100000, 400, "permille/mm", False, 'proportional gain (the reference used 400)'),
     11: ParamSpec("KI", 11, ('deltahand',), True, 0, 100000, 0, "permille/(mm*s)", False, 'integral gain'),
@@ -868,8 +873,11 @@ PARAMS: dict[int, ParamSpec] = {
     31: ParamSpec("CAL_RAW_MAX", 31, ('telehand',), True, 0, 1023, 1023, "counts", False, "raw value at the slider's 20 mm end"),
     32: ParamSpec("CAL_INVERT", 32, ('telehand',), True, 0, 1, 0, "", False, '1 if the slider reads backwards'),
     33: ParamSpec("CAL_JOINT_MAP", 33, ('telehand',), True, 0, 11, (6, 8, 7, 3, 5, 4, 0, 2, 1, 9, 11, 10), "", False, 'joint driven by slider [index]; the default is the reference map'),
-    34: ParamSpec("FILTER_CUTOFF_HZ", 34, ('telehand',), False, 0, 500, 30, "Hz", False, 'slider low-pass cutoff; 0 disables'),
-    35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband'),
+    34: ParamSpec("FILTER_CUTOFF_HZ", 34, ('telehand',), False, 0, 500, 40, "Hz", False, 'slider first-order low-pass cutoff; 0 disables'),
+    35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband (hysteresis on the filtered value)'),
+    36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 2000, "Hz", False, 'full 12-slider scans per second (timer-paced)'),
+    37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 26 us must fit 80 % of the time'),
+    38: ParamSpec("SLIDER_PIN", 38, ('telehand',), True, 0, 15, (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13), "", False, 'analog pin (A0..A15) of slider [index]'),
 }
 
 ENUMS: dict[str, type[enum.IntEnum]] = {"BoardKind": BoardKind, "Mode": Mode, "Error": Error, "FaultCode": FaultCode, "ConfigAction": ConfigAction, "Port": Port}

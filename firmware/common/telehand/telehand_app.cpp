@@ -1,0 +1,393 @@
+#include "telehand/telehand_app.hpp"
+
+#include "storage/record.hpp"
+#include "version.hpp"
+
+namespace tilde {
+namespace telehand {
+
+using proto::Error;
+using proto::FrameView;
+using proto::Port;
+
+App::App(Storage& storage) : storage_(storage), config_(), scale_q8_() { config_defaults(config_); }
+
+void App::begin(uint32_t entropy) {
+  // Boot: every piece of runtime state starts afresh (begin() may run again).
+  host_rx_ = proto::StreamDecoder();
+  twin_rx_ = proto::StreamDecoder();
+  host_tx_ = TxQueue<kHostQueue>();
+  twin_tx_ = TxQueue<kTwinQueue>();
+  sliders_phase_ = 0;
+  twin_phase_ = 0;
+  host_seq_ = 0;
+  twin_seq_ = 0;
+  timing_ = Timing();
+  for (size_t i = 0; i < kSliders; ++i) {
+    filters_[i] = SliderFilter();
+    filtered_[i] = 0;
+    joint_um_[i] = 0;
+  }
+  calibration_defaults_ = !config_load(storage_, config_);
+  if (record_load(storage_, kUidAddr, kUidMagic, 1, uid_, sizeof uid_) != RecordStatus::OK) {
+    uint32_t x = entropy != 0U ? entropy : static_cast<uint32_t>(0x2545F491UL);
+    for (uint8_t& b : uid_) {
+      x ^= x << 13U;
+      x ^= x >> 17U;
+      x ^= x << 5U;
+      b = static_cast<uint8_t>(x >> 24U);
+    }
+    record_store(storage_, kUidAddr, kUidMagic, 1, uid_, sizeof uid_);
+  }
+  dirty_ = false;
+  apply_config();
+}
+
+void App::apply_config() {
+  for (size_t i = 0; i < kSliders; ++i) {
+    filters_[i].configure(config_.filter_cutoff_hz, config_.scan_hz, config_.deadband_counts);
+    const uint16_t lo = config_.raw_min[i];
+    const uint16_t hi = config_.raw_max[i];
+    const uint16_t span = lo < hi ? static_cast<uint16_t>(hi - lo) : static_cast<uint16_t>(lo - hi);
+    scale_q8_[i] = (static_cast<uint32_t>(kStrokeUm) * 256U + span / 2U) / (span == 0U ? 1U : span);
+  }
+  sampler_changed_ = true;
+}
+
+bool App::take_sampler_change() {
+  const bool c = sampler_changed_;
+  sampler_changed_ = false;
+  return c;
+}
+
+uint16_t App::status() const {
+  uint16_t s = 0;
+  if (calibration_defaults_) {
+    s = static_cast<uint16_t>(s | proto::status::kCalibrationDefaults);
+  }
+  if (config_.twin_enable != 0U) {
+    s = static_cast<uint16_t>(s | proto::status::kTwinEnabled);
+  }
+  if (dirty_) {
+    s = static_cast<uint16_t>(s | proto::status::kConfigDirty);
+  }
+  return s;
+}
+
+void App::compute_joints() {
+  for (size_t i = 0; i < kSliders; ++i) {
+    const uint16_t lo = config_.raw_min[i];
+    const uint16_t hi = config_.raw_max[i];
+    uint16_t v = filtered_[i];
+    // Distance from the 0 mm end, clamped to the calibrated span (either direction).
+    uint16_t d = 0;
+    if (lo <= hi) {
+      v = v < lo ? lo : (v > hi ? hi : v);
+      d = static_cast<uint16_t>(v - lo);
+    } else {
+      v = v > lo ? lo : (v < hi ? hi : v);
+      d = static_cast<uint16_t>(lo - v);
+    }
+    uint32_t um = (static_cast<uint32_t>(d) * scale_q8_[i] + 128U) >> 8U;
+    if (um > static_cast<uint32_t>(kStrokeUm)) {
+      um = static_cast<uint32_t>(kStrokeUm);
+    }
+    int16_t joint = static_cast<int16_t>(um);
+    if (config_.invert[i] != 0U) {
+      joint = static_cast<int16_t>(kStrokeUm - joint);
+    }
+    joint_um_[config_.joint_map[i] < kSliders ? config_.joint_map[i] : i] = joint;
+  }
+}
+
+void App::on_scan(const Scan& scan) {
+  for (size_t i = 0; i < kSliders; ++i) {
+    filtered_[i] = filters_[i].update(scan.raw[i]);
+  }
+  last_scan_us_ = scan.t_us;
+  // Phase accumulators: exactly `rate` frames per `scan_hz` scans, on scan boundaries.
+  bool sliders_due = false;
+  bool twin_due = false;
+  if (config_.sliders_hz != 0U) {
+    sliders_phase_ = static_cast<uint16_t>(sliders_phase_ + config_.sliders_hz);
+    if (sliders_phase_ >= config_.scan_hz) {
+      sliders_phase_ = static_cast<uint16_t>(sliders_phase_ - config_.scan_hz);
+      sliders_due = true;
+    }
+  }
+  if (config_.twin_enable != 0U) {
+    twin_phase_ = static_cast<uint16_t>(twin_phase_ + config_.twin_hz);
+    if (twin_phase_ >= config_.scan_hz) {
+      twin_phase_ = static_cast<uint16_t>(twin_phase_ - config_.scan_hz);
+      twin_due = true;
+    }
+  }
+  if (!sliders_due && !twin_due) {
+    return;
+  }
+  compute_joints();
+  uint8_t wire[proto::kMaxWireFrame];
+  if (twin_due) {
+    proto::SetTargets t;
+    for (size_t j = 0; j < kSliders; ++j) {
+      t.target_um[j] = joint_um_[j];
+    }
+    const size_t n = proto::encode_message(t, twin_seq_++, wire, sizeof wire);
+    twin_tx_.push(wire, n);
+  }
+  if (sliders_due) {
+    proto::Sliders s;
+    s.mcu_time_us = scan.t_us;
+    for (size_t i = 0; i < kSliders; ++i) {
+      s.raw[i] = filtered_[i];
+      s.joint_um[i] = joint_um_[i];
+    }
+    s.status = status();
+    send_host(s);
+  }
+}
+
+template <typename M>
+void App::send_host(const M& m) {
+  uint8_t wire[proto::kMaxWireFrame];
+  const size_t n = proto::encode_message(m, host_seq_++, wire, sizeof wire);
+  host_tx_.push(wire, n);
+}
+
+void App::feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, Port port, uint32_t now_us) {
+  size_t off = 0;
+  while (off < n) {
+    FrameView f;
+    bool got = false;
+    off += d.feed(data + off, n - off, f, got);
+    if (got) {
+      handle(f, port, now_us);
+    }
+  }
+}
+
+void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(host_rx_, data, n, Port::HOST, now_us); }
+
+void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(twin_rx_, data, n, Port::TWIN, now_us); }
+
+void App::ack(const FrameView& f) {
+  proto::Ack a;
+  a.msg_id = f.id;
+  a.seq = f.seq;
+  send_host(a);
+}
+
+void App::nack(const FrameView& f, Error e, uint16_t detail) {
+  proto::Nack m;
+  m.msg_id = f.id;
+  m.seq = f.seq;
+  m.error = static_cast<uint8_t>(e);
+  m.detail = detail;
+  send_host(m);
+}
+
+void App::handle(const FrameView& f, Port port, uint32_t now_us) {
+  // The twin link carries nothing the TeleHand acts on; its frames are only counted.
+  if (port != Port::HOST) {
+    return;
+  }
+  switch (f.id) {
+    case proto::Hello::kId: {
+      proto::Info info;
+      info.board_kind = static_cast<uint8_t>(proto::BoardKind::TELEHAND);
+      info.fw_major = kFwMajor;
+      info.fw_minor = kFwMinor;
+      info.fw_patch = kFwPatch;
+      info.protocol_version = proto::kProtocolVersion;
+      info.schema_hash = proto::kSchemaHash;
+      for (size_t i = 0; i < sizeof uid_; ++i) {
+        info.board_uid[i] = uid_[i];
+      }
+      info.capabilities = proto::capability::kSliders | proto::capability::kTwinSource |
+                          proto::capability::kPersistentConfig;
+      info.status = status();
+      info.n_joints = static_cast<uint8_t>(kSliders);
+      send_host(info);
+      break;
+    }
+    case proto::Ping::kId: {
+      proto::Ping p{};
+      if (!proto::unpack(f.payload, f.len, p)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      proto::Pong r;
+      r.token = p.token;
+      r.host_time_us = p.host_time_us;
+      r.mcu_rx_us = now_us;
+      r.mcu_tx_us = now_us;
+      send_host(r);
+      break;
+    }
+    case proto::ConfigGet::kId: {
+      proto::ConfigGet g{};
+      if (!proto::unpack(f.payload, f.len, g)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      proto::ConfigValue v;
+      v.param = g.param;
+      v.index = g.index;
+      v.value = 0;
+      const Error e = config_get(config_, g.param, g.index, v.value);
+      if (e != Error::NONE) {
+        nack(f, e, g.param);
+      } else {
+        send_host(v);
+      }
+      break;
+    }
+    case proto::ConfigSet::kId: {
+      proto::ConfigSet s{};
+      if (!proto::unpack(f.payload, f.len, s)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      uint16_t detail = 0;
+      const Error e = config_set(config_, s.param, s.index, s.value, detail);
+      if (e != Error::NONE) {
+        nack(f, e, detail);
+        break;
+      }
+      dirty_ = true;
+      apply_config();
+      proto::ConfigValue v;
+      v.param = s.param;
+      v.index = s.index;
+      v.value = 0;
+      config_get(config_, s.param, s.index, v.value);
+      send_host(v);
+      break;
+    }
+    case proto::ConfigStore::kId: {
+      proto::ConfigStore s{};
+      if (!proto::unpack(f.payload, f.len, s)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      handle_config_store(f, s.action);
+      break;
+    }
+    case proto::SetMode::kId: {
+      proto::SetMode m{};
+      if (!proto::unpack(f.payload, f.len, m)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if (m.mode == static_cast<uint8_t>(proto::Mode::TWIN)) {
+        config_.twin_enable = 1;
+      } else if (m.mode == static_cast<uint8_t>(proto::Mode::IDLE) ||
+                 m.mode == static_cast<uint8_t>(proto::Mode::ESTOP)) {
+        config_.twin_enable = 0;
+      } else {
+        nack(f, proto::is_valid_mode(m.mode) ? Error::BAD_MODE : Error::BAD_VALUE, m.mode);
+        break;
+      }
+      dirty_ = true;
+      ack(f);
+      break;
+    }
+    case proto::StatsGet::kId: {
+      proto::StatsGet g{};
+      if (!proto::unpack(f.payload, f.len, g)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if (g.port > static_cast<uint8_t>(Port::TWIN)) {
+        nack(f, Error::BAD_VALUE, g.port);
+      } else {
+        send_stats(static_cast<Port>(g.port), now_us);
+      }
+      break;
+    }
+    case proto::FaultClear::kId: {
+      proto::FaultClear c{};
+      if (!proto::unpack(f.payload, f.len, c)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::CALIBRATION_DEFAULTS))) != 0U) {
+        calibration_defaults_ = false;
+      }
+      ack(f);
+      break;
+    }
+    default:
+      nack(f, Error::UNKNOWN_MESSAGE, f.id);
+      break;
+  }
+}
+
+void App::handle_config_store(const FrameView& f, uint8_t action) {
+  switch (action) {
+    case static_cast<uint8_t>(proto::ConfigAction::SAVE):
+      if (!joint_map_valid(config_)) {
+        nack(f, Error::BAD_VALUE, proto::param::kCalJointMap);
+        return;
+      }
+      if (!config_save(storage_, config_)) {
+        nack(f, Error::STORAGE, 0);
+        return;
+      }
+      calibration_defaults_ = false;
+      dirty_ = false;
+      ack(f);
+      return;
+    case static_cast<uint8_t>(proto::ConfigAction::LOAD): {
+      Config loaded;
+      if (!config_load(storage_, loaded)) {
+        nack(f, Error::STORAGE, 0);
+        return;
+      }
+      config_ = loaded;
+      calibration_defaults_ = false;
+      dirty_ = false;
+      apply_config();
+      ack(f);
+      return;
+    }
+    case static_cast<uint8_t>(proto::ConfigAction::DEFAULTS):
+      config_defaults(config_);
+      dirty_ = true;
+      apply_config();
+      ack(f);
+      return;
+    default:
+      nack(f, Error::BAD_VALUE, action);
+      return;
+  }
+}
+
+void App::send_stats(Port port, uint32_t now_us) {
+  const bool host = port == Port::HOST;
+  const proto::DecodeCounters& c = host ? host_rx_.counters() : twin_rx_.counters();
+  proto::Stats s;
+  s.port = static_cast<uint8_t>(port);
+  s.uptime_us = now_us;
+  s.rx_bytes = c.bytes;
+  s.rx_frames = c.frames;
+  // Counted before this STATS frame is queued.
+  s.tx_frames = host ? host_tx_.frames() : twin_tx_.frames();
+  s.tx_dropped = host ? host_tx_.dropped() : twin_tx_.dropped();
+  s.err_short = c.err_short;
+  s.err_too_long = c.err_too_long;
+  s.err_cobs = c.err_cobs;
+  s.err_crc = c.err_crc;
+  s.err_version = c.err_version;
+  s.err_unknown_id = c.err_unknown_id;
+  s.err_length = c.err_length;
+  s.loop_hz = timing_.loop_hz;
+  s.loop_jitter_us = timing_.jitter_us;
+  s.loop_overruns = timing_.overruns;
+  s.idle_permille = timing_.idle_permille;
+  s.status = status();
+  send_host(s);
+}
+
+}  // namespace telehand
+}  // namespace tilde

@@ -1,0 +1,98 @@
+// The TeleHand's behaviour, independent of the board: it conditions and calibrates
+// scans, schedules the SLIDERS stream and the twin SET_TARGETS stream, answers the
+// host, and keeps the counters STATS reports. The Mega's main loop only moves bytes
+// and scans in and out of it, so all of this is tested natively.
+#pragma once
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "link/tx_queue.hpp"
+#include "protocol/frame.hpp"
+#include "sampling/slider_filter.hpp"
+#include "storage/storage.hpp"
+#include "telehand/telehand_config.hpp"
+
+namespace tilde {
+namespace telehand {
+
+// One full scan from the sampler: averaged counts in slider order.
+struct Scan {
+  uint32_t t_us;  // MCU time of the scan's start
+  uint16_t raw[kSliders];
+};
+
+// Loop timing measured by the board, reported in STATS.
+struct Timing {
+  uint16_t loop_hz;
+  uint16_t jitter_us;
+  uint32_t overruns;
+  uint16_t idle_permille;
+};
+
+constexpr uint16_t kHostQueue = 512;
+constexpr uint16_t kTwinQueue = 128;
+
+class App {
+ public:
+  explicit App(Storage& storage);
+
+  // Boots: resets all runtime state, loads the stored configuration (falling back to
+  // defaults and flagging it) and the board id; `entropy` seeds a new id when none is
+  // stored yet. Calling it again is a reset.
+  void begin(uint32_t entropy);
+
+  // A finished scan: filter, calibrate, and queue whatever frames are due.
+  void on_scan(const Scan& scan);
+  // Bytes from the host (UART0) and from the twin link (UART1).
+  void on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us);
+  void on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us);
+
+  // True once after a change the sampler must apply (rate, oversampling, pins).
+  bool take_sampler_change();
+
+  TxQueue<kHostQueue>& host_tx() { return host_tx_; }
+  TxQueue<kTwinQueue>& twin_tx() { return twin_tx_; }
+  const Config& config() const { return config_; }
+  uint16_t status() const;
+  void set_timing(const Timing& t) { timing_ = t; }
+  // The last calibrated joint values (joint order), for tests.
+  const int16_t* joint_um() const { return joint_um_; }
+  const uint16_t* filtered() const { return filtered_; }
+
+ private:
+  void apply_config();
+  void compute_joints();
+  void handle(const proto::FrameView& f, proto::Port port, uint32_t now_us);
+  void handle_config_store(const proto::FrameView& f, uint8_t action);
+  void send_stats(proto::Port port, uint32_t now_us);
+  void ack(const proto::FrameView& f);
+  void nack(const proto::FrameView& f, proto::Error e, uint16_t detail);
+  template <typename M>
+  void send_host(const M& m);
+  void feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, proto::Port port, uint32_t now_us);
+
+  Storage& storage_;
+  Config config_;
+  SliderFilter filters_[kSliders];
+  uint32_t scale_q8_[kSliders];  // um per count, Q8, from the calibration span
+  uint16_t filtered_[kSliders] = {};
+  int16_t joint_um_[kSliders] = {};
+  uint32_t last_scan_us_ = 0;
+  uint16_t sliders_phase_ = 0;
+  uint16_t twin_phase_ = 0;
+  uint16_t host_seq_ = 0;
+  uint16_t twin_seq_ = 0;
+  bool calibration_defaults_ = false;
+  bool dirty_ = false;
+  bool sampler_changed_ = true;
+  uint8_t uid_[16] = {};
+  Timing timing_ = {};
+  proto::StreamDecoder host_rx_;
+  proto::StreamDecoder twin_rx_;
+  TxQueue<kHostQueue> host_tx_;
+  TxQueue<kTwinQueue> twin_tx_;
+};
+
+}  // namespace telehand
+}  // namespace tilde

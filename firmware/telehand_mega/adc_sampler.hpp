@@ -1,0 +1,33 @@
+// Timer-paced, interrupt-driven scans of the 12 slider pins.
+//
+// Timer1 (CTC, 2 MHz tick) fires once per scan period; its ISR starts the first
+// conversion, and each ADC-complete ISR stores the result, moves the mux and starts
+// the next, so every conversion samples the pin the mux was set to at its start.
+// ADC clock: 16 MHz / 32 = 500 kHz, 26 us per conversion: within the datasheet's
+// 10-bit range in practice (its 200 kHz figure is for full accuracy; above it the
+// ENOB falls to about 9-9.5 bits at 500 kHz, below the slider pots' own jitter),
+// and fast enough for 12 pins x 2 kHz (62 % of the time) with room for oversampling.
+#pragma once
+
+#include <stdint.h>
+
+#include "telehand/telehand_app.hpp"
+
+namespace tilde {
+namespace telehand_mega {
+
+struct SamplerStats {
+  uint32_t scans;
+  uint32_t overruns;   // periods that began while the previous scan still ran
+  uint16_t jitter_us;  // worst |start-to-start - period| since the last take
+};
+
+// (Re)starts sampling; safe to call while running.
+void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t oversample);
+// Copies the newest finished scan, if one is newer than the last taken. Averages the
+// oversampled sums. Call from the main loop.
+bool sampler_take(telehand::Scan& out);
+SamplerStats sampler_stats_take();
+
+}  // namespace telehand_mega
+}  // namespace tilde

@@ -1,0 +1,278 @@
+// The TeleHand's behaviour, through its byte interfaces, as the board would see it.
+#include "check.hpp"
+#include "protocol/frame.hpp"
+#include "storage/record.hpp"
+#include "telehand/telehand_app.hpp"
+
+using namespace tilde;
+using namespace tilde::proto;
+using telehand::App;
+using telehand::Scan;
+
+namespace {
+
+class RamStorage final : public Storage {
+ public:
+  static constexpr uint16_t kSize = 512;
+  uint8_t mem[kSize];
+  RamStorage() { erase(); }
+  void erase() {
+    for (uint8_t& b : mem) {
+      b = 0xFF;
+    }
+  }
+  bool read(uint16_t addr, uint8_t* data, size_t n) override {
+    if (addr + n > kSize) {
+      return false;
+    }
+    for (size_t i = 0; i < n; ++i) {
+      data[i] = mem[addr + i];
+    }
+    return true;
+  }
+  bool write(uint16_t addr, const uint8_t* data, size_t n) override {
+    if (addr + n > kSize) {
+      return false;
+    }
+    for (size_t i = 0; i < n; ++i) {
+      mem[addr + i] = data[i];
+    }
+    return true;
+  }
+};
+
+// Frames taken out of a transmit queue, decoded.
+struct Captured {
+  static constexpr size_t kMax = 12;
+  uint8_t id[kMax];
+  uint8_t payload[kMax][kMaxPayload];
+  size_t len[kMax];
+  size_t n = 0;
+};
+
+template <typename Q>
+void drain(Q& q, Captured& out) {
+  StreamDecoder d;
+  out.n = 0;
+  while (!q.empty()) {
+    const uint8_t* p = nullptr;
+    const size_t n = q.peek(p);
+    size_t off = 0;
+    while (off < n) {
+      FrameView f;
+      bool got = false;
+      off += d.feed(p + off, n - off, f, got);
+      if (got && out.n < Captured::kMax) {
+        out.id[out.n] = f.id;
+        for (size_t i = 0; i < f.len; ++i) {
+          out.payload[out.n][i] = f.payload[i];
+        }
+        out.len[out.n] = f.len;
+        ++out.n;
+      }
+    }
+    q.consume(n);
+  }
+}
+
+template <typename M>
+void send(App& app, const M& m, uint16_t seq = 1) {
+  uint8_t wire[kMaxWireFrame];
+  const size_t n = encode_message(m, seq, wire, sizeof wire);
+  app.on_host_bytes(wire, n, 1000);
+}
+
+Scan make_scan(uint16_t base) {
+  Scan s;
+  s.t_us = 0;
+  for (size_t i = 0; i < telehand::kSliders; ++i) {
+    s.raw[i] = static_cast<uint16_t>(base + 50U * i);
+  }
+  return s;
+}
+
+RamStorage g_storage;
+Captured g_cap;
+// One instance: begin() is a full reset, and 8 KB of AVR RAM holds one App.
+App g_app(g_storage);
+
+void set_param(App& app, uint16_t param, uint8_t index, int32_t value) {
+  ConfigSet s;
+  s.param = param;
+  s.index = index;
+  s.value = value;
+  send(app, s);
+}
+
+}  // namespace
+
+TEST_CASE("telehand: a blank EEPROM gives defaults and raises the flag") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(12345);
+  CHECK((app.status() & status::kCalibrationDefaults) != 0U);
+  CHECK_EQ(app.config().scan_hz, 2000U);
+  CHECK_EQ(app.config().joint_map[0], 6U);
+  send(app, Hello{kProtocolVersion, kSchemaHash});
+  drain(app.host_tx(), g_cap);
+  REQUIRE(g_cap.n == 1U);
+  REQUIRE(g_cap.id[0] == Info::kId);
+  Info info;
+  REQUIRE(unpack(g_cap.payload[0], g_cap.len[0], info));
+  CHECK_EQ(info.schema_hash, kSchemaHash);
+  CHECK_EQ(info.board_kind, static_cast<uint8_t>(BoardKind::TELEHAND));
+  CHECK((info.status & status::kCalibrationDefaults) != 0U);
+}
+
+TEST_CASE("telehand: scans become calibrated SLIDERS at the stream rate, in joint order") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  set_param(app, param::kFilterCutoffHz, 0, 0);  // no low-pass: exact values
+  set_param(app, param::kDeadbandCounts, 0, 0);
+  set_param(app, param::kCalRawMin, 2, 100);
+  set_param(app, param::kCalRawMax, 2, 900);
+  set_param(app, param::kCalInvert, 5, 1);
+  drain(app.host_tx(), g_cap);
+  CHECK_EQ(g_cap.n, 5U);
+  size_t frames = 0;
+  for (int k = 0; k < 10; ++k) {
+    app.on_scan(make_scan(200));
+    drain(app.host_tx(), g_cap);
+    frames += g_cap.n;
+    if (g_cap.n == 1U) {
+      Sliders s;
+      REQUIRE(unpack(g_cap.payload[0], g_cap.len[0], s));
+      CHECK_EQ(s.raw[0], 200U);
+      // Slider 0 drives joint 6 (reference map); raw 200 of 0..1023 -> 3910 um.
+      CHECK_EQ(s.joint_um[6], 3910);
+      // Slider 2 (raw 300, calibrated 100..900) drives joint 7: 5000 um.
+      CHECK_EQ(s.joint_um[7], 5000);
+      // Slider 5 (raw 450, inverted) drives joint 4: 20000 - 8798.
+      CHECK_EQ(s.joint_um[4], 20000 - 8798);
+    }
+  }
+  CHECK_EQ(frames, 5U);  // 1000 Hz of 2000 Hz scans
+  CHECK(app.twin_tx().empty());
+}
+
+TEST_CASE("telehand: CONFIG errors are precise and change nothing") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  set_param(app, param::kScanHz, 0, 99);           // below the schema minimum
+  set_param(app, param::kHostBaud, 0, 115200);     // read only
+  set_param(app, param::kKp, 0, 10);               // a DeltaHand parameter
+  set_param(app, param::kCalRawMin, 12, 0);        // index out of range
+  set_param(app, param::kOversample, 0, 4);        // 2000 Hz x 12 x 4 x 26 us > 80 %
+  drain(app.host_tx(), g_cap);
+  REQUIRE(g_cap.n == 5U);
+  const Error expect[5] = {Error::OUT_OF_RANGE, Error::READ_ONLY, Error::UNKNOWN_PARAM, Error::BAD_INDEX,
+                           Error::OUT_OF_RANGE};
+  for (size_t i = 0; i < 5; ++i) {
+    REQUIRE(g_cap.id[i] == Nack::kId);
+    Nack n;
+    REQUIRE(unpack(g_cap.payload[i], g_cap.len[i], n));
+    CHECK_EQ(n.error, static_cast<uint8_t>(expect[i]));
+    CHECK_EQ(n.msg_id, ConfigSet::kId);
+  }
+  CHECK_EQ(app.config().scan_hz, 2000U);
+  CHECK_EQ(app.config().oversample, 1U);
+}
+
+TEST_CASE("telehand: a saved calibration survives a reset; a corrupt one falls back") {
+  g_storage.erase();
+  {
+    App& app = g_app;
+    app.begin(1);
+    set_param(app, param::kCalRawMax, 3, 777);
+    ConfigStore st;
+    st.action = static_cast<uint8_t>(ConfigAction::SAVE);
+    send(app, st);
+    drain(app.host_tx(), g_cap);
+    REQUIRE(g_cap.n == 2U);
+    CHECK_EQ(g_cap.id[1], Ack::kId);
+    CHECK_EQ(app.status() & status::kCalibrationDefaults, 0U);
+  }
+  {
+    App& again = g_app;
+    again.begin(2);
+    CHECK_EQ(again.config().raw_max[3], 777U);
+    CHECK_EQ(again.status() & status::kCalibrationDefaults, 0U);
+  }
+  g_storage.mem[telehand::kConfigAddr + 10U] ^= 0x40U;  // one bit flipped in the payload
+  {
+    App& corrupt = g_app;
+    corrupt.begin(3);
+    CHECK_EQ(corrupt.config().raw_max[3], 1023U);
+    CHECK((corrupt.status() & status::kCalibrationDefaults) != 0U);
+  }
+}
+
+TEST_CASE("telehand: SAVE refuses a joint map that is not a permutation") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  set_param(app, param::kCalJointMap, 0, 8);  // slider 0 and slider 1 both drive joint 8
+  ConfigStore st;
+  st.action = static_cast<uint8_t>(ConfigAction::SAVE);
+  send(app, st);
+  drain(app.host_tx(), g_cap);
+  REQUIRE(g_cap.n == 2U);
+  REQUIRE(g_cap.id[1] == Nack::kId);
+  Nack n;
+  REQUIRE(unpack(g_cap.payload[1], g_cap.len[1], n));
+  CHECK_EQ(n.error, static_cast<uint8_t>(Error::BAD_VALUE));
+  CHECK_EQ(n.detail, param::kCalJointMap);
+}
+
+TEST_CASE("telehand: twin mode forwards SET_TARGETS at the twin rate") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  set_param(app, param::kTwinHz, 0, 500);
+  SetMode m;
+  m.mode = static_cast<uint8_t>(Mode::TWIN);
+  send(app, m);
+  drain(app.host_tx(), g_cap);
+  CHECK_EQ(g_cap.id[g_cap.n - 1U], Ack::kId);
+  size_t twin = 0;
+  for (int k = 0; k < 40; ++k) {
+    app.on_scan(make_scan(400));
+    drain(app.twin_tx(), g_cap);
+    twin += g_cap.n;
+    drain(app.host_tx(), g_cap);
+  }
+  CHECK_EQ(twin, 10U);  // 500 Hz of 2000 Hz scans
+  CHECK((app.status() & status::kTwinEnabled) != 0U);
+  m.mode = static_cast<uint8_t>(Mode::POSITION);
+  send(app, m);
+  drain(app.host_tx(), g_cap);
+  REQUIRE(g_cap.n == 1U);
+  CHECK_EQ(g_cap.id[0], Nack::kId);
+}
+
+TEST_CASE("telehand: garbage on the host link is counted and the board still answers") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  const uint8_t junk[] = {0x11, 0x22, 0x00, 0x05, 0x01, 0x02, 0x00, 0xFF, 0x00};
+  app.on_host_bytes(junk, sizeof junk, 10);
+  Ping p;
+  p.token = 77;
+  p.host_time_us = 123;
+  send(app, p);
+  StatsGet g;
+  g.port = static_cast<uint8_t>(Port::HOST);
+  send(app, g);
+  drain(app.host_tx(), g_cap);
+  REQUIRE(g_cap.n == 2U);
+  REQUIRE(g_cap.id[0] == Pong::kId);
+  Pong r;
+  REQUIRE(unpack(g_cap.payload[0], g_cap.len[0], r));
+  CHECK_EQ(r.token, 77U);
+  Stats s;
+  REQUIRE(unpack(g_cap.payload[1], g_cap.len[1], s));
+  CHECK_EQ(s.err_short + s.err_cobs, 3U);
+  CHECK_EQ(s.rx_frames, 2U);  // PING and STATS_GET
+}

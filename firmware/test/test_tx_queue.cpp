@@ -1,0 +1,40 @@
+#include "check.hpp"
+#include "link/tx_queue.hpp"
+
+using tilde::TxQueue;
+
+TEST_CASE("tx queue takes whole frames or drops and counts them") {
+  TxQueue<16> q;
+  const uint8_t a[10] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
+  CHECK(q.push(a, 10));
+  CHECK_EQ(q.size(), 10U);
+  CHECK_FALSE(q.push(a, 7));  // 6 free: the frame is dropped whole
+  CHECK_EQ(q.size(), 10U);
+  CHECK_EQ(q.dropped(), 1U);
+  CHECK_EQ(q.frames(), 1U);
+  CHECK(q.push(a, 6));
+  CHECK_EQ(q.free_space(), 0U);
+}
+
+TEST_CASE("tx queue drains in order across the wrap") {
+  TxQueue<8> q;
+  uint8_t next = 0;
+  uint8_t expect = 0;
+  for (int round = 0; round < 50; ++round) {
+    uint8_t f[3] = {next, static_cast<uint8_t>(next + 1U), static_cast<uint8_t>(next + 2U)};
+    if (q.push(f, 3)) {
+      next = static_cast<uint8_t>(next + 3U);
+    }
+    const uint8_t* p = nullptr;
+    size_t n = q.peek(p);
+    if (n > 2U) {
+      n = 2U;  // drain slower than we fill, to force drops and wraps
+    }
+    for (size_t i = 0; i < n; ++i) {
+      CHECK_EQ(p[i], expect);
+      expect = static_cast<uint8_t>(expect + 1U);
+    }
+    q.consume(n);
+  }
+  CHECK_GT(q.dropped(), 0U);
+}
