@@ -35,10 +35,22 @@ PY="$ROOT/.venv/bin/python"
 mkdir -p "$OUT/corpus" "$OUT/artifacts"
 BIN="$OUT/fuzz_decoder"
 
-SRCS=("$ROOT/firmware/test/fuzz/fuzz_decoder.cpp" "$ROOT"/firmware/common/protocol/*.cpp)
+# Harness and protocol sources get the project's strict warnings (-Werror on every
+# target, clang included) and the same sanitizers, so every access is checked.
+SAN=(-std=c++17 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined -I"$ROOT/firmware/common")
+WARN=(-Wall -Wextra -Wshadow -Wconversion -Wsign-conversion -Werror)
 echo "run_fuzz: building $BIN with $CXX"
-"$CXX" -std=c++17 -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined \
-  -Wall -Wextra -Wshadow -Werror -I"$ROOT/firmware/common" "${SRCS[@]}" -o "$BIN"
+mkdir -p "$OUT/obj"
+OBJS=()
+"$CXX" "${SAN[@]}" "${WARN[@]}" \
+  -c "$ROOT/firmware/test/fuzz/fuzz_decoder.cpp" -o "$OUT/obj/fuzz_decoder.o"
+OBJS+=("$OUT/obj/fuzz_decoder.o")
+for src in "$ROOT"/firmware/common/protocol/*.cpp; do
+  obj="$OUT/obj/$(basename "${src%.cpp}").o"
+  "$CXX" "${SAN[@]}" "${WARN[@]}" -c "$src" -o "$obj"
+  OBJS+=("$obj")
+done
+"$CXX" "${SAN[@]}" "${OBJS[@]}" -o "$BIN"
 
 # Replay mode: arguments that are files are run once each, no fuzzing.
 if [[ $# -gt 0 && -f "$1" ]]; then

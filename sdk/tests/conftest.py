@@ -13,10 +13,9 @@ import warnings
 from pathlib import Path
 
 import pytest
+from native_codec import NativeCodec
 
 from tilde_sdk.protocol import SCHEMA_HASH
-
-from native_codec import NativeCodec
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_LIB = REPO_ROOT / "build" / "native" / "firmware" / "test" / "native" / "libtilde_proto_host.so"

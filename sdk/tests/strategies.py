@@ -2,13 +2,11 @@
 
 Every field gets integers over its whole wire type's range (enum and bitfield
 fields included: the wire carries any value, the board validates), with the range
-ends and zero drawn often, and array fields get exactly `count` of them. Strategies
-are cached per class: building them is not free and the tests draw thousands.
+ends and zero drawn often, and array fields get exactly `count` of them.
 """
 
 from __future__ import annotations
 
-import functools
 import struct
 
 from hypothesis import strategies as st
@@ -65,13 +63,18 @@ def field_values(spec: FieldSpec) -> st.SearchStrategy[int] | st.SearchStrategy[
     return type_arrays(spec.type, spec.count)
 
 
-@functools.cache
+_MESSAGE_STRATEGIES: dict[type[Message], st.SearchStrategy[Message]] = {}
+
+
 def messages(cls: type[Message]) -> st.SearchStrategy[Message]:
-    """Any instance of one message class."""
-    return st.tuples(*(field_values(f) for f in cls.FIELDS)).map(lambda args: cls(*args))
+    """Any instance of one message class (cached: tests draw from it thousands of times)."""
+    strategy = _MESSAGE_STRATEGIES.get(cls)
+    if strategy is None:
+        strategy = st.tuples(*(field_values(f) for f in cls.FIELDS)).map(lambda args: cls(*args))
+        _MESSAGE_STRATEGIES[cls] = strategy
+    return strategy
 
 
-@functools.cache
 def any_message() -> st.SearchStrategy[Message]:
     """An instance of any message class."""
     return st.one_of(*(messages(cls) for cls in MESSAGE_CLASSES))

@@ -12,12 +12,11 @@ import random
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from native_codec import NativeCodec, NativeFrame
+from strategies import MESSAGE_CLASSES, messages, seqs
 
 from tilde_sdk.protocol import SCHEMA_HASH, Message, StreamDecoder, encode
 from tilde_sdk.protocol.messages import MESSAGES
-
-from native_codec import NativeCodec, NativeFrame
-from strategies import MESSAGE_CLASSES, messages, seqs
 
 CLASS_IDS = [cls.NAME for cls in MESSAGE_CLASSES]
 
@@ -105,6 +104,21 @@ def test_mixed_stream_both_ways(native: NativeCodec) -> None:
             pos += n
         assert dec.counters() == _clean(len(batch), len(stream))
     assert [(f.seq, f.message()) for f in got] == batch
+
+
+@pytest.mark.parametrize("cls", MESSAGE_CLASSES, ids=CLASS_IDS)
+@pytest.mark.parametrize("edge", ["min", "max"])
+def test_range_ends_both_ways(native: NativeCodec, cls: type[Message], edge: str) -> None:
+    """Every field at its type's minimum, or maximum (u64 above 2**63 crosses as int64)."""
+    values = [f.range[0 if edge == "min" else 1] for f in cls.FIELDS for _ in range(f.count)]
+    msg = cls.from_values(values)
+    wire = native.encode(msg, 0xFFFF if edge == "max" else 0)
+    assert wire == encode(msg, 0xFFFF if edge == "max" else 0)
+    with native.decoder() as dec:
+        (frame,) = dec.feed(wire)
+        assert frame.values == tuple(values)
+    (packet,) = StreamDecoder().feed(wire)
+    assert packet.message == msg
 
 
 @pytest.mark.parametrize("msg_id", sorted(MESSAGES))

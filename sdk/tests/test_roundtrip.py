@@ -5,11 +5,10 @@ from __future__ import annotations
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from strategies import MESSAGE_CLASSES, messages, out_of_range, seqs
 
 from tilde_sdk.protocol import FieldValueError, Message, StreamDecoder, encode
 from tilde_sdk.protocol.messages import MAX_ENCODED
-
-from strategies import MESSAGE_CLASSES, messages, out_of_range, seqs
 
 CLASS_IDS = [cls.NAME for cls in MESSAGE_CLASSES]
 
@@ -58,7 +57,10 @@ def test_out_of_range_field_is_named(cls: type[Message], data: st.DataObject) ->
         encode(msg, 0)
 
 
-@pytest.mark.parametrize("cls", [c for c in MESSAGE_CLASSES if any(f.count > 1 for f in c.FIELDS)], ids=lambda c: c.NAME)
+ARRAY_CLASSES = [c for c in MESSAGE_CLASSES if any(f.count > 1 for f in c.FIELDS)]
+
+
+@pytest.mark.parametrize("cls", ARRAY_CLASSES, ids=[c.NAME for c in ARRAY_CLASSES])
 def test_wrong_array_length_is_named(cls: type[Message]) -> None:
     spec = next(f for f in cls.FIELDS if f.count > 1)
     for n in (spec.count - 1, spec.count + 1):

@@ -99,8 +99,9 @@ def render_messages(s: Schema) -> str:
         o.append(f"namespace {_snake(b.name)} {{")
         suffix = "UL" if SCALARS[b.type][0] > 2 else "U"
         o += [
-            f"constexpr {SCALARS[b.type][1]} {_kcamel(v.name)} = static_cast<{SCALARS[b.type][1]}>(1{suffix} << {v.value});"
+            f"constexpr {ct} {_kcamel(v.name)} = static_cast<{ct}>(1{suffix} << {v.value});"
             for v in b.bits
+            for ct in [SCALARS[b.type][1]]
         ]
         o.append(f"}}  // namespace {_snake(b.name)}")
         o.append("")
@@ -167,8 +168,8 @@ def _params(s: Schema) -> list[str]:
         bits = " | ".join(f"kBoard{'DeltaHand' if b == 'deltahand' else 'TeleHand'}" for b in p.boards)
         o.append(f"    case param::{_kcamel(p.name)}:")
         o.append(
-            f"      out = ParamInfo{{param::{_kcamel(p.name)}, static_cast<uint8_t>({bits}), {str(p.per_joint).lower()}, "
-            f"{str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};"
+            f"      out = ParamInfo{{param::{_kcamel(p.name)}, static_cast<uint8_t>({bits}), "
+            f"{str(p.per_joint).lower()}, {str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};"
         )
         o.append("      return true;")
     o += [

@@ -9,7 +9,8 @@ namespace {
 constexpr uint16_t table_entry(uint16_t index) {
   uint16_t c = static_cast<uint16_t>(index << 8U);
   for (int bit = 0; bit < 8; ++bit) {
-    c = (c & 0x8000U) != 0U ? static_cast<uint16_t>((c << 1U) ^ 0x1021U) : static_cast<uint16_t>(c << 1U);
+    const unsigned shifted = static_cast<unsigned>(c) << 1U;
+    c = static_cast<uint16_t>((c & 0x8000U) != 0U ? (shifted ^ 0x1021U) : shifted);
   }
   return c;
 }

@@ -90,23 +90,11 @@ def encode(message: Message, seq: int) -> bytes:
     return encode_payload(message.ID, seq, message.pack())
 
 
-def _cobs_overflows(chunk: bytes) -> bool:
-    """True when decoding `chunk` would pass MAX_FRAME bytes (as the firmware sees it)."""
-    n = 0
-    i = 0
-    zero_pending = False
-    while i < len(chunk):
-        code = chunk[i]
-        i += 1
-        if zero_pending:
-            n += 1
-        run = min(code - 1, len(chunk) - i)
-        n += run
-        if n > MAX_FRAME:
-            return True
-        i += run
-        zero_pending = code != 0xFF
-    return False
+# A block of COBS without zeros decodes to at least len - 1 bytes while it is shorter
+# than 255 bytes, so a segment overflows the decoder's buffer exactly when it is
+# longer than MAX_FRAME + 1 bytes (the firmware decoder agrees, byte for byte).
+assert MAX_FRAME + 1 < 254, "the overflow rule below needs frames shorter than one COBS block"
+_MAX_SEGMENT = MAX_FRAME + 1
 
 
 class StreamDecoder:
@@ -139,7 +127,7 @@ class StreamDecoder:
                     self._reject(DecodeError.TOO_LONG)
                     self._discarding = False
                 continue
-            if self._discarding or (len(chunk) > MAX_FRAME + 1 and _cobs_overflows(chunk)):
+            if self._discarding or len(chunk) > _MAX_SEGMENT:
                 self._discarding = False
                 self._reject(DecodeError.TOO_LONG)
                 continue
@@ -168,7 +156,7 @@ class StreamDecoder:
             c.frames += 1
             append(Packet(raw[2] | (raw[3] << 8), cls.unpack(raw[4:-2])))
         # Keep a bounded tail: once it cannot be a valid frame, remember only that.
-        if len(tail) > MAX_FRAME + 1 and _cobs_overflows(tail):
+        if len(tail) > _MAX_SEGMENT:
             self._discarding = True
             tail = b""
         self._pending = tail

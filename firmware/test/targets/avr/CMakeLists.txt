@@ -80,3 +80,10 @@ if(TILDE_AVR_SPLIT_TESTS)
     tilde_avr_test_image(tilde_tests_avr_${_stem} ${_src})
   endforeach()
 endif()
+
+# sim_probe.elf: not a unit-test image. A tiny plain avr-libc program that
+# sdk/tests/test_telehand_sim.py runs in the virtual TeleHand
+# (firmware/sim/telehand_sim) to check its UARTs, ADC, EEPROM and reset.
+add_executable(sim_probe sim_probe.cpp)
+target_compile_options(sim_probe PRIVATE ${TILDE_WARNINGS})
+tilde_avr_image(sim_probe)
