@@ -13,7 +13,7 @@ JOBS ?= $(shell nproc)
 B ?= all
 BENCH_GROUPS := protocol
 
-.PHONY: setup generate golden check-generated lint native avr m0 fuzz pytest test bench demo clean \
+.PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest hil test bench demo clean \
         $(addprefix bench-,$(BENCH_GROUPS)) firmware
 
 setup: .venv/.stamp
@@ -37,7 +37,7 @@ check-generated: setup
 	$(PY) -m tools.protogen --check
 
 lint: setup
-	$(PY) -m ruff check sdk tools bench
+	$(PY) -m ruff check sdk tools bench hil
 	$(PY) -m mypy
 
 native: setup
@@ -56,10 +56,19 @@ m0: setup
 fuzz: setup
 	tools/run_fuzz.sh
 
-pytest: native
+# pytest uses the native helper library and the AVR images (the virtual TeleHand).
+pytest: native avr-images
 	TILDE_PROTO_HOST=$(CURDIR)/$(NATIVE)/firmware/test/native/libtilde_proto_host.so $(PY) -m pytest -q sdk/tests
 
-test: check-generated lint native avr m0 fuzz pytest
+# Integration tests: the real firmware images on virtual boards (or real boards, see hil/conftest.py).
+hil: native avr-images
+	$(PY) -m pytest -q hil
+
+avr-images: setup
+	cmake -S . -B build/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/avr-gcc.cmake -DTILDE_AVR_SPLIT_TESTS=ON > /dev/null
+	ninja -C build/avr
+
+test: check-generated lint native avr m0 fuzz pytest hil
 	@echo "make test: all suites passed"
 
 bench: $(if $(filter all,$(B)),$(addprefix bench-,$(BENCH_GROUPS)),bench-$(B))

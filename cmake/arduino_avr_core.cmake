@@ -36,11 +36,7 @@ set_target_properties(arduino_core_mega PROPERTIES
   C_STANDARD 11 C_EXTENSIONS ON
   CXX_STANDARD 11 CXX_EXTENSIONS ON)
 target_include_directories(arduino_core_mega PUBLIC ${_core_dir} ${_variant_dir})
-# Bigger serial rings than the core's 64 bytes: at 1 Mbaud 64 bytes last 0.64 ms.
-# PUBLIC, because the sizes change HardwareSerial's layout in every translation unit.
 target_compile_definitions(arduino_core_mega PUBLIC
-  SERIAL_RX_BUFFER_SIZE=256
-  SERIAL_TX_BUFFER_SIZE=128
   ARDUINO=${TILDE_ARDUINO_IDE_VERSION}
   ARDUINO_${TILDE_ARDUINO_BOARD}
   ARDUINO_ARCH_AVR)

@@ -264,6 +264,7 @@ messages:
       - {name: uptime_us, type: u32, unit: us}
       - {name: rx_bytes, type: u32, unit: bytes}
       - {name: rx_frames, type: u32, doc: "valid frames received"}
+      - {name: rx_lost, type: u32, unit: bytes, doc: "bytes lost before decoding (UART overrun or framing error, full receive buffer)"}
       - {name: tx_frames, type: u32}
       - {name: tx_dropped, type: u32, doc: "frames dropped because the transmit queue was full"}
       - {name: err_short, type: u32, doc: "frames shorter than header + CRC"}
@@ -302,9 +303,10 @@ messages:
 params:
   - {name: STATE_HZ, id: 1, boards: [deltahand], min: 0, max: 1000, default: 200, unit: Hz, doc: "JOINT_STATE stream rate; 0 stops the stream"}
   - {name: SLIDERS_HZ, id: 5, boards: [telehand], min: 0, max: 2500, default: 1000, unit: Hz, doc: "SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream"}
+  - {name: SLIDERS_TWIN_HZ, id: 6, boards: [telehand], min: 0, max: 2500, default: 500, unit: Hz, doc: "SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ"}
   - {name: TWIN_ENABLE, id: 2, boards: [deltahand, telehand], min: 0, max: 1, default: 0, doc: "TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)"}
   - {name: TWIN_HZ, id: 3, boards: [telehand], min: 10, max: 2500, default: 1000, unit: Hz, doc: "twin forwarding rate, at most SCAN_HZ"}
-  - {name: HOST_BAUD, id: 4, boards: [telehand], min: 9600, max: 2000000, default: 1000000, unit: baud, read_only: true, doc: "host link baud rate"}
+  - {name: HOST_BAUD, id: 4, boards: [telehand], min: 9600, max: 2000000, default: 1000000, unit: baud, doc: "host link (UART0) baud rate; stored with CONFIG_STORE SAVE and applied at the next reset"}
   - {name: KP, id: 10, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 400, unit: "permille/mm", doc: "proportional gain (the reference used 400)"}
   - {name: KI, id: 11, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 0, unit: "permille/(mm*s)", doc: "integral gain"}
   - {name: KD, id: 12, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 0, unit: "permille*s/mm/1000", doc: "derivative gain (on measurement)"}
@@ -322,6 +324,6 @@ params:
   - {name: CAL_JOINT_MAP, id: 33, boards: [telehand], per_joint: true, min: 0, max: 11, default: [6, 8, 7, 3, 5, 4, 0, 2, 1, 9, 11, 10], doc: "joint driven by slider [index]; the default is the reference map"}
   - {name: FILTER_CUTOFF_HZ, id: 34, boards: [telehand], min: 0, max: 500, default: 40, unit: Hz, doc: "slider first-order low-pass cutoff; 0 disables"}
   - {name: DEADBAND_COUNTS, id: 35, boards: [telehand], min: 0, max: 16, default: 1, unit: counts, doc: "slider jitter deadband (hysteresis on the filtered value)"}
-  - {name: SCAN_HZ, id: 36, boards: [telehand], min: 100, max: 2500, default: 2000, unit: Hz, doc: "full 12-slider scans per second (timer-paced)"}
+  - {name: SCAN_HZ, id: 36, boards: [telehand], min: 100, max: 2500, default: 1000, unit: Hz, doc: "full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries"}
   - {name: OVERSAMPLE, id: 37, boards: [telehand], min: 1, max: 4, default: 1, doc: "conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 26 us must fit 80 % of the time"}
   - {name: SLIDER_PIN, id: 38, boards: [telehand], per_joint: true, min: 0, max: 15, default: [0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13], doc: "analog pin (A0..A15) of slider [index]"}

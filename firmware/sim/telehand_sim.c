@@ -22,9 +22,11 @@
  * clock, fast runs flat out, lockstep advances only on "run <us>".
  *
  * Work-arounds for Debian's simavr 1.6 (see README.md): the ADC data registers
- * are served by this file (simavr stores only ADC0..7, samples at read time and
- * does not keep ADCSRB), and the UART frame time is recomputed from the real
- * frame format (simavr always counts 11 bits).
+ * are served here (simavr keeps only ADC0..7 and samples the input and the mux
+ * when ADCL is read, not when the conversion starts); the UART receiver is
+ * modelled here (simavr lets a polling reader take two bytes per frame); the
+ * UART frame time is recomputed from the real frame format (simavr always
+ * counts 11 bits per frame).
  *
  * Exit status: 0 normal end (quit, SIGINT/SIGTERM, --seconds reached), 1 bad
  * arguments or setup failure (ELF load, ports), 2 the core crashed, 3 the
@@ -116,13 +118,18 @@ typedef struct {
   int peer;             /* 1 while someone has the other end open */
   double next_probe;    /* pty without peer: next check (wall s) */
   int want_write;       /* the last write hit EAGAIN */
-  ring_t tx;            /* firmware -> host */
-  ring_t rx;            /* host -> firmware, not yet given to simavr */
-  avr_uart_t* uart;     /* simavr's UART (for RXEN and the FIFO fill) */
-  avr_irq_t* irq_input; /* UART_IRQ_INPUT */
-  avr_irq_t* irq_xoff;
-  int xoff; /* simavr's FIFO said XOFF */
-  uint64_t tx_bytes, rx_bytes, drops_overflow, drops_nopeer, connects;
+  ring_t tx;        /* firmware -> host */
+  ring_t rx;        /* host -> firmware: bytes not yet on the wire */
+  avr_uart_t* uart; /* simavr's UART */
+  /* Receiver, modelled here (see uart_rx_wire): the chip's two-byte receive
+   * buffer, and the wire that fills it one frame time per byte. */
+  uint8_t rbuf[2];
+  int rn;
+  uint64_t last_stop; /* simulated cycle of the last stop bit received */
+  int wire_busy;      /* a byte is on the wire (timer armed) */
+  int held;           /* buffer full: the next byte waits for a UDR read */
+  int rxen;           /* RXEN as last seen */
+  uint64_t tx_bytes, rx_bytes, drops_overflow, drops_nopeer, connects, rx_held;
 } uart_port_t;
 
 typedef struct {
@@ -347,13 +354,13 @@ static char* trace_reserve(size_t n) {
   return g.trace_buf + g.trace_len;
 }
 
-static void trace_byte(const char* ev, uint8_t b) {
+static void trace_byte_at(uint64_t cycle, const char* ev, uint8_t b) {
   static const char hex[] = "0123456789abcdef";
   if (g.trace == NULL) {
     return;
   }
   char* const start = trace_reserve(64);
-  char* p = put_u64(start, now_cycles());
+  char* p = put_u64(start, cycle);
   *p++ = ' ';
   while (*ev != '\0') {
     *p++ = *ev++;
@@ -399,18 +406,23 @@ static void sim_logger(avr_t* avr, const int level, const char* format, va_list 
 /* ------------------------------------------------------------------------- */
 /* Reset tracking                                                             */
 
-/* Installed as avr->reset, which avr_reset() calls (control "reset" and the
- * firmware's own resets, e.g. the watchdog). */
 static void harness_reset_state(void) {
-  /* Harness-side state of the peripherals goes back to power-on. */
+  /* Harness-side state of the peripherals goes back to power-on; simavr's
+   * reset has dropped every cycle timer. Queued host bytes stay queued. */
   g.sample_pending = 0;
   g.result_code = 0;
   g.result_locked = 0;
   for (int i = 0; i < 2; ++i) {
-    g.uart[i].xoff = 0;
+    uart_port_t* u = &g.uart[i];
+    u->rn = 0;
+    u->wire_busy = 0;
+    u->held = 0;
+    u->rxen = 0;
   }
 }
 
+/* Installed as avr->reset, which avr_reset() calls (control "reset" and the
+ * firmware's own resets, e.g. the watchdog). */
 static void on_core_reset(avr_t* avr) {
   if (g.orig_reset != NULL) {
     g.orig_reset(avr);
@@ -429,11 +441,7 @@ static void after_reset(avr_cycle_count_t cycle_before) {
   }
   g.resets++;
   for (int i = 0; i < 2; ++i) {
-    uart_port_t* u = &g.uart[i];
-    u->xoff = 0;
-    if (u->irq_xoff != NULL) {
-      avr_raise_irq(u->irq_xoff, 0); /* simavr's XOFF line may still read 1 */
-    }
+    g.uart[i].last_stop = now_cycles();
   }
   trace_line("reset %s", g.reset_cause != NULL ? g.reset_cause : "internal");
   g.reset_cause = NULL;
@@ -486,6 +494,8 @@ static void uart_fix_timing(uart_port_t* u) {
   p->cycles_per_byte = (avr_cycle_count_t)bits * per_bit;
 }
 
+static void uart_rxen_changed(uart_port_t* u);
+
 static void uart_reg_written(uint16_t addr, uint8_t v) {
   (void)v;
   for (int i = 0; i < 2; ++i) {
@@ -493,27 +503,102 @@ static void uart_reg_written(uint16_t addr, uint8_t v) {
     if (p != NULL && (addr == p->r_ucsra || addr == p->r_ucsrb || addr == p->r_ucsrc || addr == p->ubrrl.reg ||
                       addr == p->ubrrh.reg)) {
       uart_fix_timing(&g.uart[i]);
+      uart_rxen_changed(&g.uart[i]);
     }
   }
 }
 
-static int uart_fifo_full(const avr_uart_t* p) {
-  return (uint16_t)((p->input.write + 1u) & (uart_fifo_fifo_size - 1u)) == p->input.read;
+/* The receiver. simavr 1.6 hands the firmware bytes from a 64-byte FIFO with
+ * RXC raised every frame time, but lets a polling reader take two bytes per
+ * frame (twice the wire rate), and makes a byte pushed into an empty FIFO
+ * visible a frame late. So the harness owns UDRn reads: host bytes go onto a
+ * "wire" that delivers one stop bit per frame time (cycles_per_byte) into the
+ * chip's two-byte receive buffer, raising RXC as the hardware does. Where the
+ * chip would overrun (buffer full when the next stop bit arrives), the byte is
+ * held instead and goes in at the next UDR read: nothing is lost, and nothing
+ * arrives faster than the baud rate allows. */
+static avr_cycle_count_t uart_rx_wire(struct avr_t* avr, avr_cycle_count_t when, void* param) {
+  uart_port_t* u = (uart_port_t*)param;
+  avr_uart_t* p = u->uart;
+  u->wire_busy = 0;
+  if (!u->rxen || u->rx.len == 0) {
+    return 0; /* receiver off (bytes stay queued) or nothing to send */
+  }
+  if (u->rn == 2) {
+    u->held = 1; /* the chip would overrun here; hold the byte instead */
+    u->rx_held++;
+    return 0;
+  }
+  const uint8_t b = ring_pop(&u->rx);
+  u->rbuf[u->rn++] = b;
+  u->rx_bytes++;
+  u->last_stop = g.cycle_base + when;
+  trace_byte_at(u->last_stop, u->index == 0 ? "rx0" : "rx1", b);
+  avr_raise_interrupt(avr, &p->rxc); /* sets RXCn; interrupt if RXCIEn */
+  if (u->rx.len == 0) {
+    return 0;
+  }
+  u->wire_busy = 1;
+  return when + p->cycles_per_byte; /* the next stop bit */
 }
 
-/* Give simavr the host's bytes while its receive FIFO has room (XON) and the
- * firmware has the receiver on. simavr then delivers them one frame time
- * apart, so nothing reaches the firmware faster than the wire would. */
+/* Put the next queued byte on the wire; its stop bit comes at `at` (absolute
+ * simulated cycles), no earlier than now. */
+static void uart_rx_arm(uart_port_t* u, uint64_t at) {
+  const uint64_t now = now_cycles();
+  u->wire_busy = 1;
+  avr_cycle_timer_register(g.avr, at > now ? at - now : 1, uart_rx_wire, u);
+}
+
+/* New host bytes, or the receiver switched on: start the wire if idle. */
 static void uart_feed(uart_port_t* u) {
-  avr_uart_t* p = u->uart;
-  if (p == NULL) {
+  if (u->uart == NULL || u->wire_busy || u->held || !u->rxen || u->rx.len == 0) {
     return;
   }
-  while (u->rx.len > 0 && !u->xoff && avr_regbit_get(g.avr, p->rxen) && !uart_fifo_full(p)) {
-    const uint8_t b = ring_pop(&u->rx);
-    u->rx_bytes++;
-    trace_byte(u->index == 0 ? "rx0" : "rx1", b);
-    avr_raise_irq(u->irq_input, b);
+  const uint64_t now = now_cycles();
+  const uint64_t start = u->last_stop > now ? u->last_stop : now; /* start bit */
+  uart_rx_arm(u, start + u->uart->cycles_per_byte);
+}
+
+static uint8_t uart_udr_read(struct avr_t* avr, avr_io_addr_t addr, void* param) {
+  uart_port_t* u = (uart_port_t*)param;
+  avr_uart_t* p = u->uart;
+  if (u->rn == 0) {
+    return avr->data[addr]; /* nothing received: the old value */
+  }
+  const uint8_t v = u->rbuf[0];
+  u->rbuf[0] = u->rbuf[1];
+  u->rn--;
+  avr->data[addr] = v;
+  if (u->rn == 0) {
+    avr_clear_interrupt(avr, &p->rxc);
+    avr_regbit_clear(avr, p->rxc.raised); /* RXC is sticky in simavr: clear it here */
+  } else {
+    avr_raise_interrupt(avr, &p->rxc); /* the RX interrupt is level triggered */
+  }
+  if (u->held) { /* the held byte moves in now */
+    u->held = 0;
+    uart_rx_arm(u, now_cycles());
+  }
+  return v;
+}
+
+/* UCSRnB written: track RXEN (turning it off flushes the receive buffer). */
+static void uart_rxen_changed(uart_port_t* u) {
+  const int rxen = avr_regbit_get(g.avr, u->uart->rxen) != 0;
+  if (rxen == u->rxen) {
+    return;
+  }
+  u->rxen = rxen;
+  if (!rxen) {
+    u->rn = 0;
+    u->held = 0;
+    avr_cycle_timer_cancel(g.avr, uart_rx_wire, u);
+    u->wire_busy = 0;
+    avr_clear_interrupt(g.avr, &u->uart->rxc);
+    avr_regbit_clear(g.avr, u->uart->rxc.raised);
+  } else {
+    uart_feed(u);
   }
 }
 
@@ -522,26 +607,12 @@ static void on_uart_tx(struct avr_irq_t* irq, uint32_t value, void* param) {
   uart_port_t* u = (uart_port_t*)param;
   const uint8_t b = (uint8_t)(value & 0xFFu);
   u->tx_bytes++;
-  trace_byte(u->index == 0 ? "tx0" : "tx1", b);
+  trace_byte_at(now_cycles(), u->index == 0 ? "tx0" : "tx1", b);
   if (!u->peer) {
     u->drops_nopeer++;
   } else if (!ring_push(&u->tx, b)) {
     u->drops_overflow++;
   }
-}
-
-static void on_uart_xon(struct avr_irq_t* irq, uint32_t value, void* param) {
-  (void)irq;
-  (void)value;
-  uart_port_t* u = (uart_port_t*)param;
-  u->xoff = 0;
-  uart_feed(u);
-}
-
-static void on_uart_xoff(struct avr_irq_t* irq, uint32_t value, void* param) {
-  (void)irq;
-  uart_port_t* u = (uart_port_t*)param;
-  u->xoff = value != 0;
 }
 
 static avr_io_t* find_io(const char* kind, char name) {
@@ -567,15 +638,12 @@ static void uart_attach(uart_port_t* u) {
   flags &= ~(uint32_t)(AVR_UART_FLAG_POLL_SLEEP | AVR_UART_FLAG_STDIO);
   avr_ioctl(avr, AVR_IOCTL_UART_SET_FLAGS(name), &flags);
 
-  u->irq_input = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(name), UART_IRQ_INPUT);
   avr_irq_t* out = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(name), UART_IRQ_OUTPUT);
-  avr_irq_t* xon = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(name), UART_IRQ_OUT_XON);
-  u->irq_xoff = avr_io_getirq(avr, AVR_IOCTL_UART_GETIRQ(name), UART_IRQ_OUT_XOFF);
   avr_irq_register_notify(out, on_uart_tx, u);
-  avr_irq_register_notify(xon, on_uart_xon, u);
-  avr_irq_register_notify(u->irq_xoff, on_uart_xoff, u);
 
   avr_uart_t* p = u->uart;
+  avr->io[AVR_DATA_TO_IO(p->r_udr)].r.c = uart_udr_read; /* the receiver is ours */
+  avr->io[AVR_DATA_TO_IO(p->r_udr)].r.param = u;
   wrap_write(p->r_ucsra, uart_reg_written);
   wrap_write(p->r_ucsrb, uart_reg_written);
   wrap_write(p->r_ucsrc, uart_reg_written);
@@ -880,9 +948,6 @@ static uint8_t adc_read_h(struct avr_t* avr, avr_io_addr_t addr, void* param) {
   return avr->data[addr];
 }
 
-/* simavr 1.6 does not store writes to ADCSRB (so MUX5 reads back 0). */
-static void adcsrb_written(uint16_t addr, uint8_t v) { g.avr->data[addr] = v; }
-
 static void adc_attach(void) {
   avr_t* avr = g.avr;
   g.adc = (avr_adc_t*)find_io("adc", 0);
@@ -897,7 +962,6 @@ static void adc_attach(void) {
   avr->io[AVR_DATA_TO_IO(REG_ADCL)].r.param = &g;
   avr->io[AVR_DATA_TO_IO(REG_ADCH)].r.c = adc_read_h;
   avr->io[AVR_DATA_TO_IO(REG_ADCH)].r.param = &g;
-  wrap_write(REG_ADCSRB, adcsrb_written);
 
   avr_irq_t* start = avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER);
   start->flags &= ~(uint8_t)IRQ_FLAG_FILTERED; /* same mux twice is two conversions */
@@ -1221,11 +1285,12 @@ static void cmd_stats(ctrl_client_t* c) {
   reply(c,
         "stats uart0_tx=%" PRIu64 " uart1_tx=%" PRIu64 " uart0_rx=%" PRIu64 " uart1_rx=%" PRIu64
         " drops=%" PRIu64 " uart0_drops=%" PRIu64 " uart1_drops=%" PRIu64 " uart0_nopeer=%" PRIu64
-        " uart1_nopeer=%" PRIu64 " uart0_rx_queued=%zu uart1_rx_queued=%zu sim_us=%" PRIu64 " cycles=%" PRIu64
+        " uart1_nopeer=%" PRIu64 " uart0_rx_queued=%zu uart1_rx_queued=%zu uart0_rx_held=%" PRIu64
+        " uart1_rx_held=%" PRIu64 " sim_us=%" PRIu64 " cycles=%" PRIu64
         " wall_s=%.3f speed=%.3f max_speed=%.3f rt_lag_events=%" PRIu64 " rt_lag_s=%.3f resets=%" PRIu64
         " adc_conversions=%" PRIu64 " adc_lost=%" PRIu64 " mode=%s",
         u0->tx_bytes, u1->tx_bytes, u0->rx_bytes, u1->rx_bytes, drops, u0->drops_overflow, u1->drops_overflow,
-        u0->drops_nopeer, u1->drops_nopeer, u0->rx.len, u1->rx.len, cycles_to_us(now_cycles()), now_cycles(), wall,
+        u0->drops_nopeer, u1->drops_nopeer, u0->rx.len, u1->rx.len, u0->rx_held, u1->rx_held, cycles_to_us(now_cycles()), now_cycles(), wall,
         speed_x(), max_speed_x(), g.rt_lag_events, g.rt_lag_s, g.resets, g.adc_conversions, g.adc_lost,
         g.mode == MODE_REALTIME ? "realtime" : g.mode == MODE_FAST ? "fast" : "lockstep");
 }
@@ -1553,6 +1618,10 @@ static int main_loop(void) {
       if (target > now + max_lag) { /* cannot keep up: give the lost time up */
         g.rt_lag_events++;
         g.rt_lag_s += (double)(target - now) / (double)g.freq;
+        if (g.verbose) {
+          info("realtime: %.1f ms behind the wall clock at %.6f simulated s; that time is given up",
+               (double)(target - now) * 1e3 / (double)g.freq, (double)now / (double)g.freq);
+        }
         g.rt_wall0 = wall;
         g.rt_cycle0 = now;
         target = now;
@@ -1709,13 +1778,29 @@ static void noop_sleep(avr_t* avr, avr_cycle_count_t how_long) {
   (void)how_long;
 }
 
+/* simavr 1.6 crashes on ELF files for other machines: check the header first. */
+static void check_elf_header(const char* path) {
+  FILE* f = fopen(path, "rb");
+  if (f == NULL) {
+    die("cannot read ELF '%s': %s", path, strerror(errno));
+  }
+  unsigned char h[20];
+  const size_t n = fread(h, 1, sizeof h, f);
+  fclose(f);
+  if (n != sizeof h || memcmp(h, "\x7f" "ELF", 4) != 0) {
+    die("'%s' is not an ELF file", path);
+  }
+  const unsigned machine = (unsigned)h[18] | ((unsigned)h[19] << 8); /* e_machine, little endian */
+  if (h[4] != 1 /* ELFCLASS32 */ || h[5] != 1 /* ELFDATA2LSB */ || machine != 83 /* EM_AVR */) {
+    die("'%s' is not an AVR ELF (class %u, data %u, machine %u; AVR is 1, 1, 83)", path, h[4], h[5], machine);
+  }
+}
+
 static void setup_core(void) {
   avr_global_logger_set(sim_logger);
   static elf_firmware_t fw; /* large; not on the stack */
   memset(&fw, 0, sizeof fw);
-  if (access(g.elf_path, R_OK) != 0) {
-    die("cannot read ELF '%s': %s", g.elf_path, strerror(errno));
-  }
+  check_elf_header(g.elf_path);
   if (elf_read_firmware(g.elf_path, &fw) != 0 || fw.flash == NULL || fw.flashsize == 0) {
     die("cannot load ELF '%s' (not an AVR ELF with code?)", g.elf_path);
   }

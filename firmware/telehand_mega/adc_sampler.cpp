@@ -29,6 +29,7 @@ uint32_t g_done_us[2];
 volatile uint8_t g_ready = 0;
 volatile uint32_t g_done_count = 0;
 uint32_t g_taken_count = 0;
+uint32_t g_skipped = 0;  // finished scans the main loop never took (it fell behind)
 
 // Statistics, updated in the timer ISR.
 volatile uint32_t g_overruns = 0;
@@ -98,6 +99,7 @@ bool sampler_take(telehand::Scan& out) {
     sums[i] = g_done[r][i];
   }
   out.t_us = g_done_us[r];
+  g_skipped += count - g_taken_count - 1U;
   g_taken_count = count;
   SREG = sreg;
   const uint8_t os = g_oversample;
@@ -110,7 +112,7 @@ bool sampler_take(telehand::Scan& out) {
 SamplerStats sampler_stats_take() {
   const uint8_t sreg = SREG;
   cli();
-  SamplerStats s{g_done_count, g_overruns, g_jitter_us};
+  SamplerStats s{g_done_count, g_overruns, g_skipped, g_jitter_us};
   g_jitter_us = 0;
   SREG = sreg;
   return s;

@@ -19,6 +19,7 @@ namespace telehand_mega {
 struct SamplerStats {
   uint32_t scans;
   uint32_t overruns;   // periods that began while the previous scan still ran
+  uint32_t skipped;    // scans finished but never processed (the main loop fell behind)
   uint16_t jitter_us;  // worst |start-to-start - period| since the last take
 };
 

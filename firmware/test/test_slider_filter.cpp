@@ -13,7 +13,7 @@ TEST_CASE("slider filter passes through when disabled and starts at the first sa
 
 TEST_CASE("slider filter low-pass reaches a step with the expected time constant") {
   SliderFilter f;
-  f.configure(40, 2000, 0);  // tau = 1/(2*pi*40) = 3.98 ms = 8 samples
+  f.configure(40, 2000, 0);  // tau = 1/(2*pi*40) = 3.98 ms = 8 samples (alpha 28/256)
   f.update(0);
   uint16_t v = 0;
   int n63 = -1;

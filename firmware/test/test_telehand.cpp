@@ -94,7 +94,9 @@ Scan make_scan(uint16_t base) {
 RamStorage g_storage;
 Captured g_cap;
 // One instance: begin() is a full reset, and 8 KB of AVR RAM holds one App.
-App g_app(g_storage);
+telehand::Queue g_host_q;
+telehand::Queue g_twin_q;
+App g_app(g_storage, g_host_q, g_twin_q);
 
 void set_param(App& app, uint16_t param, uint8_t index, int32_t value) {
   ConfigSet s;
@@ -111,7 +113,7 @@ TEST_CASE("telehand: a blank EEPROM gives defaults and raises the flag") {
   App& app = g_app;
   app.begin(12345);
   CHECK((app.status() & status::kCalibrationDefaults) != 0U);
-  CHECK_EQ(app.config().scan_hz, 2000U);
+  CHECK_EQ(app.config().scan_hz, 1000U);
   CHECK_EQ(app.config().joint_map[0], 6U);
   send(app, Hello{kProtocolVersion, kSchemaHash});
   drain(app.host_tx(), g_cap);
@@ -152,7 +154,7 @@ TEST_CASE("telehand: scans become calibrated SLIDERS at the stream rate, in join
       CHECK_EQ(s.joint_um[4], 20000 - 8798);
     }
   }
-  CHECK_EQ(frames, 5U);  // 1000 Hz of 2000 Hz scans
+  CHECK_EQ(frames, 10U);  // 1000 Hz of 1000 Hz scans
   CHECK(app.twin_tx().empty());
 }
 
@@ -161,13 +163,13 @@ TEST_CASE("telehand: CONFIG errors are precise and change nothing") {
   App& app = g_app;
   app.begin(1);
   set_param(app, param::kScanHz, 0, 99);           // below the schema minimum
-  set_param(app, param::kHostBaud, 0, 115200);     // read only
+  set_param(app, param::kHostBaud, 0, 4800);       // below the schema minimum
   set_param(app, param::kKp, 0, 10);               // a DeltaHand parameter
   set_param(app, param::kCalRawMin, 12, 0);        // index out of range
-  set_param(app, param::kOversample, 0, 4);        // 2000 Hz x 12 x 4 x 26 us > 80 %
+  set_param(app, param::kOversample, 0, 4);        // 1000 Hz x 12 x 4 x 26 us > 80 %
   drain(app.host_tx(), g_cap);
   REQUIRE(g_cap.n == 5U);
-  const Error expect[5] = {Error::OUT_OF_RANGE, Error::READ_ONLY, Error::UNKNOWN_PARAM, Error::BAD_INDEX,
+  const Error expect[5] = {Error::OUT_OF_RANGE, Error::OUT_OF_RANGE, Error::UNKNOWN_PARAM, Error::BAD_INDEX,
                            Error::OUT_OF_RANGE};
   for (size_t i = 0; i < 5; ++i) {
     REQUIRE(g_cap.id[i] == Nack::kId);
@@ -176,7 +178,7 @@ TEST_CASE("telehand: CONFIG errors are precise and change nothing") {
     CHECK_EQ(n.error, static_cast<uint8_t>(expect[i]));
     CHECK_EQ(n.msg_id, ConfigSet::kId);
   }
-  CHECK_EQ(app.config().scan_hz, 2000U);
+  CHECK_EQ(app.config().scan_hz, 1000U);
   CHECK_EQ(app.config().oversample, 1U);
 }
 
@@ -243,7 +245,7 @@ TEST_CASE("telehand: twin mode forwards SET_TARGETS at the twin rate") {
     twin += g_cap.n;
     drain(app.host_tx(), g_cap);
   }
-  CHECK_EQ(twin, 10U);  // 500 Hz of 2000 Hz scans
+  CHECK_EQ(twin, 20U);  // 500 Hz of 1000 Hz scans
   CHECK((app.status() & status::kTwinEnabled) != 0U);
   m.mode = static_cast<uint8_t>(Mode::POSITION);
   send(app, m);

@@ -8,12 +8,14 @@ TEST_CASE("tx queue takes whole frames or drops and counts them") {
   const uint8_t a[10] = {1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
   CHECK(q.push(a, 10));
   CHECK_EQ(q.size(), 10U);
-  CHECK_FALSE(q.push(a, 7));  // 6 free: the frame is dropped whole
+  CHECK_FALSE(q.push(a, 6));  // 5 free (capacity 15): the frame is dropped whole
   CHECK_EQ(q.size(), 10U);
   CHECK_EQ(q.dropped(), 1U);
   CHECK_EQ(q.frames(), 1U);
-  CHECK(q.push(a, 6));
+  CHECK(q.push(a, 5));
   CHECK_EQ(q.free_space(), 0U);
+  CHECK_EQ(q.pop(), 1U);
+  CHECK_EQ(q.size(), 14U);
 }
 
 TEST_CASE("tx queue drains in order across the wrap") {
@@ -37,4 +39,24 @@ TEST_CASE("tx queue drains in order across the wrap") {
     q.consume(n);
   }
   CHECK_GT(q.dropped(), 0U);
+}
+
+TEST_CASE("tx queue with byte indices wraps at 256 and pops byte by byte") {
+  static TxQueue<256> q;
+  uint8_t frame[100];
+  uint8_t next = 0;
+  uint8_t expect = 0;
+  for (int round = 0; round < 30; ++round) {
+    for (uint8_t& b : frame) {
+      b = next++;
+    }
+    REQUIRE(q.push(frame, sizeof frame));
+    CHECK_FALSE(q.push(frame, 200));
+    while (!q.empty()) {
+      CHECK_EQ(q.pop(), expect);
+      ++expect;
+    }
+  }
+  CHECK_EQ(q.frames(), 30U);
+  CHECK_EQ(q.dropped(), 30U);
 }

@@ -7,26 +7,29 @@ size_t cobs_encode(const uint8_t* in, size_t n, uint8_t* out, size_t cap) {
   if (cap < cobs_max_encoded(n)) {
     return 0;
   }
-  size_t code_pos = 0;
-  size_t o = 1;
+  // Pointer walk: on the AVR, size_t indexing cost twice as much.
+  const uint8_t* const end = in + n;
+  uint8_t* code_ptr = out;
+  uint8_t* o = out + 1;
   uint8_t code = 1;
-  for (size_t i = 0; i < n; ++i) {
-    if (in[i] == 0U) {
-      out[code_pos] = code;
-      code_pos = o++;
+  while (in != end) {
+    const uint8_t b = *in++;
+    if (b == 0U) {
+      *code_ptr = code;
+      code_ptr = o++;
       code = 1;
-    } else {
-      out[o++] = in[i];
-      ++code;
-      if (code == 0xFFU && i + 1U < n) {
-        out[code_pos] = code;
-        code_pos = o++;
-        code = 1;
-      }
+      continue;
+    }
+    *o++ = b;
+    ++code;
+    if (code == 0xFFU && in != end) {
+      *code_ptr = code;
+      code_ptr = o++;
+      code = 1;
     }
   }
-  out[code_pos] = code;
-  return o;
+  *code_ptr = code;
+  return static_cast<size_t>(o - out);
 }
 
 bool cobs_decode(const uint8_t* in, size_t n, uint8_t* out, size_t cap, size_t& out_len) {

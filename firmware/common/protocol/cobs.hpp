@@ -9,8 +9,9 @@
 namespace tilde {
 namespace proto {
 
-// Worst-case encoded size of n bytes.
-constexpr size_t cobs_max_encoded(size_t n) { return n + (n + 253U) / 254U + (n == 0U ? 1U : 0U); }
+// Worst-case encoded size of n bytes. Frames are shorter than one block, so the
+// division (a library call on the AVR) is skipped on the hot path.
+constexpr size_t cobs_max_encoded(size_t n) { return n < 254U ? n + 1U : n + (n + 253U) / 254U; }
 
 // Encodes n bytes into out. Returns the encoded length, or 0 when cap is too small.
 size_t cobs_encode(const uint8_t* in, size_t n, uint8_t* out, size_t cap);

@@ -38,6 +38,18 @@ constexpr const uint16_t* kPair = kTables.pair;
 
 }  // namespace
 
+// The byte table again as a plain array with external linkage for crc16_step()
+// (512 bytes of flash; the pair table stays private to the block form).
+const uint16_t kCrc16Table[256] TILDE_ROM = {
+#define TILDE_CRC_ROW(i) table_entry(i), table_entry(i + 1), table_entry(i + 2), table_entry(i + 3)
+#define TILDE_CRC_16(i) TILDE_CRC_ROW(i), TILDE_CRC_ROW(i + 4), TILDE_CRC_ROW(i + 8), TILDE_CRC_ROW(i + 12)
+    TILDE_CRC_16(0),   TILDE_CRC_16(16),  TILDE_CRC_16(32),  TILDE_CRC_16(48),  TILDE_CRC_16(64),  TILDE_CRC_16(80),
+    TILDE_CRC_16(96),  TILDE_CRC_16(112), TILDE_CRC_16(128), TILDE_CRC_16(144), TILDE_CRC_16(160), TILDE_CRC_16(176),
+    TILDE_CRC_16(192), TILDE_CRC_16(208), TILDE_CRC_16(224), TILDE_CRC_16(240),
+#undef TILDE_CRC_16
+#undef TILDE_CRC_ROW
+};
+
 uint16_t crc16_update_table(uint16_t crc, const uint8_t* data, size_t n) {
   const uint8_t* end = data + n;
   for (const uint8_t* pair_end = data + (n & ~static_cast<size_t>(1U)); data != pair_end; data += 2) {

@@ -163,32 +163,62 @@ DecodeError StreamDecoder::finish(FrameView& out) {
   return DecodeError::NONE;
 }
 
+// Frames are shorter than one COBS block (254 bytes), so a block never fills and the
+// encoder below needs no 0xFF case.
+static_assert(kMaxFrame < 254U, "frame encoder assumes frames shorter than one COBS block");
+
+size_t encode_raw(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap) {
+  const size_t total = kHeaderSize + len + kCrcSize;
+  if (len > kMaxPayload || cap < total + 2U) {
+    return 0;
+  }
+  raw[0] = kProtocolVersion;
+  raw[1] = id;
+  raw[2] = static_cast<uint8_t>(seq & 0xFFU);
+  raw[3] = static_cast<uint8_t>(seq >> 8U);
+  // One pass computes the CRC and COBS-encodes: on the AVR, half the cycles of two.
+  uint16_t crc = kCrc16Init;
+  uint8_t* code_ptr = out;
+  uint8_t* o = out + 1;
+  uint8_t code = 1;
+  const uint8_t* const body_end = raw + kHeaderSize + len;
+  for (const uint8_t* p = raw; p != body_end; ++p) {
+    const uint8_t b = *p;
+    crc = crc16_step(crc, b);
+    if (b != 0U) {
+      *o++ = b;
+      ++code;
+    } else {
+      *code_ptr = code;
+      code_ptr = o++;
+      code = 1;
+    }
+  }
+  const uint8_t tail[2] = {static_cast<uint8_t>(crc & 0xFFU), static_cast<uint8_t>(crc >> 8U)};
+  for (const uint8_t b : tail) {
+    if (b != 0U) {
+      *o++ = b;
+      ++code;
+    } else {
+      *code_ptr = code;
+      code_ptr = o++;
+      code = 1;
+    }
+  }
+  *code_ptr = code;
+  *o++ = 0U;
+  return static_cast<size_t>(o - out);
+}
+
 size_t encode_frame(uint8_t id, uint16_t seq, const uint8_t* payload, size_t len, uint8_t* out, size_t cap) {
   if (len > kMaxPayload) {
     return 0;
   }
   uint8_t raw[kMaxFrame];
-  raw[0] = kProtocolVersion;
-  raw[1] = id;
-  raw[2] = static_cast<uint8_t>(seq & 0xFFU);
-  raw[3] = static_cast<uint8_t>(seq >> 8U);
   for (size_t i = 0; i < len; ++i) {
     raw[kHeaderSize + i] = payload[i];
   }
-  const size_t body = kHeaderSize + len;
-  const uint16_t crc = crc16(raw, body);
-  raw[body] = static_cast<uint8_t>(crc & 0xFFU);
-  raw[body + 1U] = static_cast<uint8_t>(crc >> 8U);
-  const size_t total = body + kCrcSize;
-  if (cap < 1U) {
-    return 0;
-  }
-  const size_t n = cobs_encode(raw, total, out, cap - 1U);
-  if (n == 0U) {
-    return 0;
-  }
-  out[n] = 0U;
-  return n + 1U;
+  return encode_raw(raw, id, seq, len, out, cap);
 }
 
 }  // namespace proto

@@ -83,11 +83,16 @@ size_t encode_frame(uint8_t id, uint16_t seq, const uint8_t* payload, size_t len
 // Worst-case size of an encoded frame with the delimiter, for sizing buffers.
 constexpr size_t kMaxWireFrame = kMaxEncoded + 1U;
 
+// Finishes a frame whose payload already sits at raw + kHeaderSize: writes the
+// header into raw, then CRC and COBS in one pass into out (with the delimiter).
+size_t encode_raw(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap);
+
 template <typename M>
 size_t encode_message(const M& m, uint16_t seq, uint8_t* out, size_t cap) {
-  uint8_t payload[M::kPayloadSize > 0U ? M::kPayloadSize : 1U];
-  pack(m, payload);
-  return encode_frame(M::kId, seq, payload, M::kPayloadSize, out, cap);
+  // Packed straight into the frame buffer: one copy fewer on the hot path.
+  uint8_t raw[kHeaderSize + M::kPayloadSize + kCrcSize];
+  pack(m, raw + kHeaderSize);
+  return encode_raw(raw, M::kId, seq, M::kPayloadSize, out, cap);
 }
 
 }  // namespace proto

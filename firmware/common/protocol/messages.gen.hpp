@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x0D16E20DUL;
+constexpr uint32_t kSchemaHash = 0xCBB33401UL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -598,11 +598,12 @@ inline bool unpack(const uint8_t* p, size_t len, StatsGet& m) {
 // STATS (0x33, d2h): Link counters of one port, and loop timing.
 struct Stats {
   static constexpr uint8_t kId = 0x33;
-  static constexpr size_t kPayloadSize = 61;
+  static constexpr size_t kPayloadSize = 65;
   uint8_t port;  // enum Port
   uint32_t uptime_us;  // [us]
   uint32_t rx_bytes;  // [bytes]
   uint32_t rx_frames;
+  uint32_t rx_lost;  // [bytes]
   uint32_t tx_frames;
   uint32_t tx_dropped;
   uint32_t err_short;
@@ -623,6 +624,7 @@ inline void pack(const Stats& m, uint8_t* p) {
   p = put_u32(p, m.uptime_us);
   p = put_u32(p, m.rx_bytes);
   p = put_u32(p, m.rx_frames);
+  p = put_u32(p, m.rx_lost);
   p = put_u32(p, m.tx_frames);
   p = put_u32(p, m.tx_dropped);
   p = put_u32(p, m.err_short);
@@ -644,20 +646,21 @@ inline bool unpack(const uint8_t* p, size_t len, Stats& m) {
   m.uptime_us = get_u32(p + 1);
   m.rx_bytes = get_u32(p + 5);
   m.rx_frames = get_u32(p + 9);
-  m.tx_frames = get_u32(p + 13);
-  m.tx_dropped = get_u32(p + 17);
-  m.err_short = get_u32(p + 21);
-  m.err_too_long = get_u32(p + 25);
-  m.err_cobs = get_u32(p + 29);
-  m.err_crc = get_u32(p + 33);
-  m.err_version = get_u32(p + 37);
-  m.err_unknown_id = get_u32(p + 41);
-  m.err_length = get_u32(p + 45);
-  m.loop_hz = get_u16(p + 49);
-  m.loop_jitter_us = get_u16(p + 51);
-  m.loop_overruns = get_u32(p + 53);
-  m.idle_permille = get_u16(p + 57);
-  m.status = get_u16(p + 59);
+  m.rx_lost = get_u32(p + 13);
+  m.tx_frames = get_u32(p + 17);
+  m.tx_dropped = get_u32(p + 21);
+  m.err_short = get_u32(p + 25);
+  m.err_too_long = get_u32(p + 29);
+  m.err_cobs = get_u32(p + 33);
+  m.err_crc = get_u32(p + 37);
+  m.err_version = get_u32(p + 41);
+  m.err_unknown_id = get_u32(p + 45);
+  m.err_length = get_u32(p + 49);
+  m.loop_hz = get_u16(p + 53);
+  m.loop_jitter_us = get_u16(p + 55);
+  m.loop_overruns = get_u32(p + 57);
+  m.idle_permille = get_u16(p + 61);
+  m.status = get_u16(p + 63);
   return true;
 }
 
@@ -737,7 +740,7 @@ inline int payload_size(uint8_t id) {
     case 0x32:
       return 1;
     case 0x33:
-      return 61;
+      return 65;
     case 0x40:
       return 12;
     case 0x41:
@@ -751,6 +754,7 @@ inline int payload_size(uint8_t id) {
 namespace param {
 constexpr uint16_t kStateHz = 1;
 constexpr uint16_t kSlidersHz = 5;
+constexpr uint16_t kSlidersTwinHz = 6;
 constexpr uint16_t kTwinEnable = 2;
 constexpr uint16_t kTwinHz = 3;
 constexpr uint16_t kHostBaud = 4;
@@ -797,6 +801,9 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
     case param::kSlidersHz:
       out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
       return true;
+    case param::kSlidersTwinHz:
+      out = ParamInfo{param::kSlidersTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
+      return true;
     case param::kTwinEnable:
       out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1)};
       return true;
@@ -804,7 +811,7 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
       out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(2500)};
       return true;
     case param::kHostBaud:
-      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, true, INT32_C(9600), INT32_C(2000000)};
+      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(9600), INT32_C(2000000)};
       return true;
     case param::kKp:
       out = ParamInfo{param::kKp, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
@@ -880,6 +887,9 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
     case param::kSlidersHz:
       (void)index;
       return INT32_C(1000);
+    case param::kSlidersTwinHz:
+      (void)index;
+      return INT32_C(500);
     case param::kTwinEnable:
       (void)index;
       return INT32_C(0);
@@ -954,7 +964,7 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
       return INT32_C(1);
     case param::kScanHz:
       (void)index;
-      return INT32_C(2000);
+      return INT32_C(1000);
     case param::kOversample:
       (void)index;
       return INT32_C(1);

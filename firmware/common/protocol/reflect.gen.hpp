@@ -197,41 +197,43 @@ inline size_t to_values(const Stats& m, int64_t* v) {
   v[1] = static_cast<int64_t>(m.uptime_us);
   v[2] = static_cast<int64_t>(m.rx_bytes);
   v[3] = static_cast<int64_t>(m.rx_frames);
-  v[4] = static_cast<int64_t>(m.tx_frames);
-  v[5] = static_cast<int64_t>(m.tx_dropped);
-  v[6] = static_cast<int64_t>(m.err_short);
-  v[7] = static_cast<int64_t>(m.err_too_long);
-  v[8] = static_cast<int64_t>(m.err_cobs);
-  v[9] = static_cast<int64_t>(m.err_crc);
-  v[10] = static_cast<int64_t>(m.err_version);
-  v[11] = static_cast<int64_t>(m.err_unknown_id);
-  v[12] = static_cast<int64_t>(m.err_length);
-  v[13] = static_cast<int64_t>(m.loop_hz);
-  v[14] = static_cast<int64_t>(m.loop_jitter_us);
-  v[15] = static_cast<int64_t>(m.loop_overruns);
-  v[16] = static_cast<int64_t>(m.idle_permille);
-  v[17] = static_cast<int64_t>(m.status);
-  return 18;
+  v[4] = static_cast<int64_t>(m.rx_lost);
+  v[5] = static_cast<int64_t>(m.tx_frames);
+  v[6] = static_cast<int64_t>(m.tx_dropped);
+  v[7] = static_cast<int64_t>(m.err_short);
+  v[8] = static_cast<int64_t>(m.err_too_long);
+  v[9] = static_cast<int64_t>(m.err_cobs);
+  v[10] = static_cast<int64_t>(m.err_crc);
+  v[11] = static_cast<int64_t>(m.err_version);
+  v[12] = static_cast<int64_t>(m.err_unknown_id);
+  v[13] = static_cast<int64_t>(m.err_length);
+  v[14] = static_cast<int64_t>(m.loop_hz);
+  v[15] = static_cast<int64_t>(m.loop_jitter_us);
+  v[16] = static_cast<int64_t>(m.loop_overruns);
+  v[17] = static_cast<int64_t>(m.idle_permille);
+  v[18] = static_cast<int64_t>(m.status);
+  return 19;
 }
 inline void from_values(const int64_t* v, Stats& m) {
   m.port = static_cast<uint8_t>(v[0]);
   m.uptime_us = static_cast<uint32_t>(v[1]);
   m.rx_bytes = static_cast<uint32_t>(v[2]);
   m.rx_frames = static_cast<uint32_t>(v[3]);
-  m.tx_frames = static_cast<uint32_t>(v[4]);
-  m.tx_dropped = static_cast<uint32_t>(v[5]);
-  m.err_short = static_cast<uint32_t>(v[6]);
-  m.err_too_long = static_cast<uint32_t>(v[7]);
-  m.err_cobs = static_cast<uint32_t>(v[8]);
-  m.err_crc = static_cast<uint32_t>(v[9]);
-  m.err_version = static_cast<uint32_t>(v[10]);
-  m.err_unknown_id = static_cast<uint32_t>(v[11]);
-  m.err_length = static_cast<uint32_t>(v[12]);
-  m.loop_hz = static_cast<uint16_t>(v[13]);
-  m.loop_jitter_us = static_cast<uint16_t>(v[14]);
-  m.loop_overruns = static_cast<uint32_t>(v[15]);
-  m.idle_permille = static_cast<uint16_t>(v[16]);
-  m.status = static_cast<uint16_t>(v[17]);
+  m.rx_lost = static_cast<uint32_t>(v[4]);
+  m.tx_frames = static_cast<uint32_t>(v[5]);
+  m.tx_dropped = static_cast<uint32_t>(v[6]);
+  m.err_short = static_cast<uint32_t>(v[7]);
+  m.err_too_long = static_cast<uint32_t>(v[8]);
+  m.err_cobs = static_cast<uint32_t>(v[9]);
+  m.err_crc = static_cast<uint32_t>(v[10]);
+  m.err_version = static_cast<uint32_t>(v[11]);
+  m.err_unknown_id = static_cast<uint32_t>(v[12]);
+  m.err_length = static_cast<uint32_t>(v[13]);
+  m.loop_hz = static_cast<uint16_t>(v[14]);
+  m.loop_jitter_us = static_cast<uint16_t>(v[15]);
+  m.loop_overruns = static_cast<uint32_t>(v[16]);
+  m.idle_permille = static_cast<uint16_t>(v[17]);
+  m.status = static_cast<uint16_t>(v[18]);
 }
 
 inline size_t to_values(const Fault& m, int64_t* v) {
@@ -292,7 +294,7 @@ inline int value_count(uint8_t id) {
     case 0x32:
       return 1;
     case 0x33:
-      return 18;
+      return 19;
     case 0x40:
       return 5;
     case 0x41:
@@ -509,11 +511,11 @@ inline int reflect_pack(uint8_t id, const int64_t* v, size_t n, uint8_t* payload
       return 1;
     }
     case 0x33: {
-      if (n != 18) { return -1; }
+      if (n != 19) { return -1; }
       Stats m;
       from_values(v, m);
       pack(m, payload);
-      return 61;
+      return 65;
     }
     case 0x40: {
       if (n != 5) { return -1; }

@@ -10,14 +10,17 @@ using proto::Error;
 using proto::FrameView;
 using proto::Port;
 
-App::App(Storage& storage) : storage_(storage), config_(), scale_q8_() { config_defaults(config_); }
+App::App(Storage& storage, Queue& host_tx, Queue& twin_tx)
+    : storage_(storage), config_(), scale_hi_(), scale_lo_(), host_tx_(host_tx), twin_tx_(twin_tx) {
+  config_defaults(config_);
+}
 
 void App::begin(uint32_t entropy) {
   // Boot: every piece of runtime state starts afresh (begin() may run again).
   host_rx_ = proto::StreamDecoder();
   twin_rx_ = proto::StreamDecoder();
-  host_tx_ = TxQueue<kHostQueue>();
-  twin_tx_ = TxQueue<kTwinQueue>();
+  host_tx_.consume(host_tx_.size());
+  twin_tx_.consume(twin_tx_.size());
   sliders_phase_ = 0;
   twin_phase_ = 0;
   host_seq_ = 0;
@@ -49,7 +52,11 @@ void App::apply_config() {
     const uint16_t lo = config_.raw_min[i];
     const uint16_t hi = config_.raw_max[i];
     const uint16_t span = lo < hi ? static_cast<uint16_t>(hi - lo) : static_cast<uint16_t>(lo - hi);
-    scale_q8_[i] = (static_cast<uint32_t>(kStrokeUm) * 256U + span / 2U) / (span == 0U ? 1U : span);
+    // um per count in Q16, split in two 16-bit halves so the per-frame product is two
+    // 16x16->32 multiplies on the AVR (no 32-bit multiply, no division), exact to 1 um.
+    const uint32_t q16 = (static_cast<uint32_t>(kStrokeUm) * 65536U + span / 2U) / (span == 0U ? 1U : span);
+    scale_hi_[i] = static_cast<uint16_t>(q16 >> 16U);
+    scale_lo_[i] = static_cast<uint16_t>(q16 & 0xFFFFU);
   }
   sampler_changed_ = true;
 }
@@ -88,7 +95,7 @@ void App::compute_joints() {
       v = v > lo ? lo : (v < hi ? hi : v);
       d = static_cast<uint16_t>(lo - v);
     }
-    uint32_t um = (static_cast<uint32_t>(d) * scale_q8_[i] + 128U) >> 8U;
+    uint32_t um = static_cast<uint32_t>(d) * scale_hi_[i] + ((static_cast<uint32_t>(d) * scale_lo_[i] + 32768U) >> 16U);
     if (um > static_cast<uint32_t>(kStrokeUm)) {
       um = static_cast<uint32_t>(kStrokeUm);
     }
@@ -108,8 +115,9 @@ void App::on_scan(const Scan& scan) {
   // Phase accumulators: exactly `rate` frames per `scan_hz` scans, on scan boundaries.
   bool sliders_due = false;
   bool twin_due = false;
-  if (config_.sliders_hz != 0U) {
-    sliders_phase_ = static_cast<uint16_t>(sliders_phase_ + config_.sliders_hz);
+  const uint16_t sliders_hz = config_.twin_enable != 0U ? config_.sliders_twin_hz : config_.sliders_hz;
+  if (sliders_hz != 0U) {
+    sliders_phase_ = static_cast<uint16_t>(sliders_phase_ + sliders_hz);
     if (sliders_phase_ >= config_.scan_hz) {
       sliders_phase_ = static_cast<uint16_t>(sliders_phase_ - config_.scan_hz);
       sliders_due = true;
@@ -371,6 +379,7 @@ void App::send_stats(Port port, uint32_t now_us) {
   s.uptime_us = now_us;
   s.rx_bytes = c.bytes;
   s.rx_frames = c.frames;
+  s.rx_lost = rx_lost_[host ? 0 : 1];
   // Counted before this STATS frame is queued.
   s.tx_frames = host ? host_tx_.frames() : twin_tx_.frames();
   s.tx_dropped = host ? host_tx_.dropped() : twin_tx_.dropped();

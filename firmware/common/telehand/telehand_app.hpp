@@ -30,12 +30,13 @@ struct Timing {
   uint16_t idle_permille;
 };
 
-constexpr uint16_t kHostQueue = 512;
-constexpr uint16_t kTwinQueue = 128;
+constexpr uint16_t kQueue = 256;
+using Queue = TxQueue<kQueue>;
 
 class App {
  public:
-  explicit App(Storage& storage);
+  // The transmit queues belong to the board (its UART interrupts drain them).
+  App(Storage& storage, Queue& host_tx, Queue& twin_tx);
 
   // Boots: resets all runtime state, loads the stored configuration (falling back to
   // defaults and flagging it) and the board id; `entropy` seeds a new id when none is
@@ -51,11 +52,13 @@ class App {
   // True once after a change the sampler must apply (rate, oversampling, pins).
   bool take_sampler_change();
 
-  TxQueue<kHostQueue>& host_tx() { return host_tx_; }
-  TxQueue<kTwinQueue>& twin_tx() { return twin_tx_; }
+  Queue& host_tx() { return host_tx_; }
+  Queue& twin_tx() { return twin_tx_; }
   const Config& config() const { return config_; }
   uint16_t status() const;
   void set_timing(const Timing& t) { timing_ = t; }
+  // Bytes the board's UART lost before they reached the decoder, per port.
+  void set_rx_lost(proto::Port port, uint32_t n) { rx_lost_[port == proto::Port::HOST ? 0 : 1] = n; }
   // The last calibrated joint values (joint order), for tests.
   const int16_t* joint_um() const { return joint_um_; }
   const uint16_t* filtered() const { return filtered_; }
@@ -75,7 +78,8 @@ class App {
   Storage& storage_;
   Config config_;
   SliderFilter filters_[kSliders];
-  uint32_t scale_q8_[kSliders];  // um per count, Q8, from the calibration span
+  uint16_t scale_hi_[kSliders];  // um per count, Q16 (integer half), from the calibration span
+  uint16_t scale_lo_[kSliders];  // its fractional half
   uint16_t filtered_[kSliders] = {};
   int16_t joint_um_[kSliders] = {};
   uint32_t last_scan_us_ = 0;
@@ -88,10 +92,11 @@ class App {
   bool sampler_changed_ = true;
   uint8_t uid_[16] = {};
   Timing timing_ = {};
+  uint32_t rx_lost_[2] = {0, 0};
   proto::StreamDecoder host_rx_;
   proto::StreamDecoder twin_rx_;
-  TxQueue<kHostQueue> host_tx_;
-  TxQueue<kTwinQueue> twin_tx_;
+  Queue& host_tx_;
+  Queue& twin_tx_;
 };
 
 }  // namespace telehand

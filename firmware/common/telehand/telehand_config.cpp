@@ -22,8 +22,10 @@ void config_defaults(Config& c) {
   c.scan_hz = static_cast<uint16_t>(proto::param_default(param::kScanHz, 0));
   c.oversample = static_cast<uint8_t>(proto::param_default(param::kOversample, 0));
   c.sliders_hz = static_cast<uint16_t>(proto::param_default(param::kSlidersHz, 0));
+  c.sliders_twin_hz = static_cast<uint16_t>(proto::param_default(param::kSlidersTwinHz, 0));
   c.twin_hz = static_cast<uint16_t>(proto::param_default(param::kTwinHz, 0));
   c.twin_enable = static_cast<uint8_t>(proto::param_default(param::kTwinEnable, 0));
+  c.host_baud = static_cast<uint32_t>(proto::param_default(param::kHostBaud, 0));
 }
 
 bool joint_map_valid(const Config& c) {
@@ -56,9 +58,10 @@ Error config_get(const Config& c, uint16_t id, uint8_t index, int32_t& value) {
     case param::kScanHz: value = c.scan_hz; break;
     case param::kOversample: value = c.oversample; break;
     case param::kSlidersHz: value = c.sliders_hz; break;
+    case param::kSlidersTwinHz: value = c.sliders_twin_hz; break;
     case param::kTwinHz: value = c.twin_hz; break;
     case param::kTwinEnable: value = c.twin_enable; break;
-    case param::kHostBaud: value = INT32_C(1000000); break;
+    case param::kHostBaud: value = static_cast<int32_t>(c.host_baud); break;
     default: return Error::UNKNOWN_PARAM;
   }
   return Error::NONE;
@@ -111,8 +114,11 @@ Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t&
         detail = param::kOversample;
         return Error::OUT_OF_RANGE;
       }
-      if (v16 < c.sliders_hz || v16 < c.twin_hz || 2U * c.filter_cutoff_hz >= v16) {
-        detail = v16 < c.sliders_hz ? param::kSlidersHz : (v16 < c.twin_hz ? param::kTwinHz : param::kFilterCutoffHz);
+      if (v16 < c.sliders_hz || v16 < c.sliders_twin_hz || v16 < c.twin_hz || 2U * c.filter_cutoff_hz >= v16) {
+        detail = v16 < c.sliders_hz        ? param::kSlidersHz
+                 : v16 < c.sliders_twin_hz ? param::kSlidersTwinHz
+                 : v16 < c.twin_hz         ? param::kTwinHz
+                                           : param::kFilterCutoffHz;
         return Error::OUT_OF_RANGE;
       }
       c.scan_hz = v16;
@@ -131,6 +137,13 @@ Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t&
       }
       c.sliders_hz = v16;
       break;
+    case param::kSlidersTwinHz:
+      if (v16 > c.scan_hz) {
+        detail = param::kScanHz;
+        return Error::OUT_OF_RANGE;
+      }
+      c.sliders_twin_hz = v16;
+      break;
     case param::kTwinHz:
       if (v16 > c.scan_hz) {
         detail = param::kScanHz;
@@ -139,6 +152,7 @@ Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t&
       c.twin_hz = v16;
       break;
     case param::kTwinEnable: c.twin_enable = v8; break;
+    case param::kHostBaud: c.host_baud = static_cast<uint32_t>(value); break;
     default: return Error::UNKNOWN_PARAM;
   }
   return Error::NONE;
@@ -159,9 +173,10 @@ void pack_config(const Config& c, uint8_t* p) {
   p = proto::put_u16(p, c.scan_hz);
   *p++ = c.oversample;
   p = proto::put_u16(p, c.sliders_hz);
+  p = proto::put_u16(p, c.sliders_twin_hz);
   p = proto::put_u16(p, c.twin_hz);
   *p++ = c.twin_enable;
-  p = proto::put_u16(p, 0U);  // reserved
+  proto::put_u32(p, c.host_baud);
 }
 
 // Every field is range-checked again on load: a record with a valid CRC but values
@@ -186,20 +201,25 @@ bool unpack_config(const uint8_t* p, Config& out) {
   const uint16_t scan = proto::get_u16(q + 3);
   const uint8_t oversample = q[5];
   const uint16_t sliders = proto::get_u16(q + 6);
-  const uint16_t twin = proto::get_u16(q + 8);
-  const uint8_t twin_enable = q[10];
+  const uint16_t sliders_twin = proto::get_u16(q + 8);
+  const uint16_t twin = proto::get_u16(q + 10);
+  const uint8_t twin_enable = q[12];
+  const uint32_t host_baud = proto::get_u32(q + 13);
   // Rates first lowered to their minimum so the cross-checks pass in any order.
   c.sliders_hz = 0;
+  c.sliders_twin_hz = 0;
   c.twin_hz = 10;
   c.filter_cutoff_hz = 0;
   c.oversample = 1;
   if (config_set(c, param::kScanHz, 0, scan, detail) != Error::NONE ||
       config_set(c, param::kOversample, 0, oversample, detail) != Error::NONE ||
       config_set(c, param::kSlidersHz, 0, sliders, detail) != Error::NONE ||
+      config_set(c, param::kSlidersTwinHz, 0, sliders_twin, detail) != Error::NONE ||
       config_set(c, param::kTwinHz, 0, twin, detail) != Error::NONE ||
       config_set(c, param::kFilterCutoffHz, 0, cutoff, detail) != Error::NONE ||
       config_set(c, param::kDeadbandCounts, 0, deadband, detail) != Error::NONE ||
-      config_set(c, param::kTwinEnable, 0, twin_enable, detail) != Error::NONE || !joint_map_valid(c)) {
+      config_set(c, param::kTwinEnable, 0, twin_enable, detail) != Error::NONE ||
+      config_set(c, param::kHostBaud, 0, static_cast<int32_t>(host_baud), detail) != Error::NONE || !joint_map_valid(c)) {
     return false;
   }
   out = c;

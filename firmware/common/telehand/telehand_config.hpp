@@ -30,8 +30,10 @@ struct Config {
   uint16_t scan_hz;
   uint8_t oversample;
   uint16_t sliders_hz;
+  uint16_t sliders_twin_hz;  // the host stream's rate while twin forwarding is on
   uint16_t twin_hz;
   uint8_t twin_enable;
+  uint32_t host_baud;  // applied by the board at boot
 };
 
 // The schema's defaults.
@@ -49,8 +51,8 @@ bool joint_map_valid(const Config& c);
 // Persistence: one versioned, CRC-checked record.
 constexpr uint16_t kConfigAddr = 0x0000;
 constexpr uint16_t kConfigMagic = 0x4C54;  // "TL"
-constexpr uint8_t kConfigVersion = 1;
-constexpr size_t kConfigPayload = 4U * kSliders + 3U * kSliders + 2U + 1U + 2U + 1U + 2U + 2U + 1U + 2U;
+constexpr uint8_t kConfigVersion = 3;
+constexpr size_t kConfigPayload = 4U * kSliders + 3U * kSliders + 2U + 1U + 2U + 1U + 2U + 2U + 2U + 1U + 4U;
 
 bool config_save(Storage& s, const Config& c);
 // Loads the stored config; on a missing or corrupt record leaves the defaults in `c`

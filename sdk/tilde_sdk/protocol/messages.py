@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x0D16E20D
+SCHEMA_HASH = 0xCBB33401
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -110,6 +110,7 @@ class ParamId(enum.IntEnum):
 
     STATE_HZ = 1
     SLIDERS_HZ = 5
+    SLIDERS_TWIN_HZ = 6
     TWIN_ENABLE = 2
     TWIN_HZ = 3
     HOST_BAUD = 4
@@ -686,6 +687,7 @@ class Stats(Message):
     uptime_us: [us].
     rx_bytes: [bytes].
     rx_frames: valid frames received
+    rx_lost: [bytes]. bytes lost before decoding (UART overrun or framing error, full receive buffer)
     tx_frames:
     tx_dropped: frames dropped because the transmit queue was full
     err_short: frames shorter than header + CRC
@@ -705,13 +707,14 @@ class Stats(Message):
     ID: ClassVar[int] = 0x33
     NAME: ClassVar[str] = "STATS"
     DIRS: ClassVar[tuple[str, ...]] = ('d2h',)
-    PAYLOAD_SIZE: ClassVar[int] = 61
-    STRUCT: ClassVar[struct.Struct] = struct.Struct("<BIIIIIIIIIIIIHHIHH")
+    PAYLOAD_SIZE: ClassVar[int] = 65
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<BIIIIIIIIIIIIIHHIHH")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
         FieldSpec("port", "u8", 1, "", 'Port', None),
         FieldSpec("uptime_us", "u32", 1, "us", None, None),
         FieldSpec("rx_bytes", "u32", 1, "bytes", None, None),
         FieldSpec("rx_frames", "u32", 1, "", None, None),
+        FieldSpec("rx_lost", "u32", 1, "bytes", None, None),
         FieldSpec("tx_frames", "u32", 1, "", None, None),
         FieldSpec("tx_dropped", "u32", 1, "", None, None),
         FieldSpec("err_short", "u32", 1, "", None, None),
@@ -732,6 +735,7 @@ class Stats(Message):
     uptime_us: int = 0
     rx_bytes: int = 0
     rx_frames: int = 0
+    rx_lost: int = 0
     tx_frames: int = 0
     tx_dropped: int = 0
     err_short: int = 0
@@ -749,14 +753,14 @@ class Stats(Message):
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.port, self.uptime_us, self.rx_bytes, self.rx_frames, self.tx_frames, self.tx_dropped, self.err_short, self.err_too_long, self.err_cobs, self.err_crc, self.err_version, self.err_unknown_id, self.err_length, self.loop_hz, self.loop_jitter_us, self.loop_overruns, self.idle_permille, self.status)
+            return self.STRUCT.pack(self.port, self.uptime_us, self.rx_bytes, self.rx_frames, self.rx_lost, self.tx_frames, self.tx_dropped, self.err_short, self.err_too_long, self.err_cobs, self.err_crc, self.err_version, self.err_unknown_id, self.err_length, self.loop_hz, self.loop_jitter_us, self.loop_overruns, self.idle_permille, self.status)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
     @classmethod
     def unpack(cls, payload: bytes) -> Stats:
         v = cls.STRUCT.unpack(payload)
-        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16], v[17])
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16], v[17], v[18])
 
 
 @dataclass(slots=True)
@@ -855,9 +859,10 @@ MESSAGES: dict[int, type[Message]] = {
 PARAMS: dict[int, ParamSpec] = {
     1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 200, "Hz", False, 'JOINT_STATE stream rate; 0 stops the stream'),
     5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream'),
+    6: ParamSpec("SLIDERS_TWIN_HZ", 6, ('telehand',), False, 0, 2500, 500, "Hz", False, 'SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ'),
     2: ParamSpec("TWIN_ENABLE", 2, ('deltahand', 'telehand'), False, 0, 1, 0, "", False, 'TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)'),
     3: ParamSpec("TWIN_HZ", 3, ('telehand',), False, 10, 2500, 1000, "Hz", False, 'twin forwarding rate, at most SCAN_HZ'),
-    4: ParamSpec("HOST_BAUD", 4, ('telehand',), False, 9600, 2000000, 1000000, "baud", True, 'host link baud rate'),
+    4: ParamSpec("HOST_BAUD", 4, ('telehand',), False, 9600, 2000000, 1000000, "baud", False, 'host link (UART0) baud rate; stored with CONFIG_STORE SAVE and applied at the next reset'),
     10: ParamSpec("KP", 10, ('deltahand',), True, 0, 100000, 400, "permille/mm", False, 'proportional gain (the reference used 400)'),
     11: ParamSpec("KI", 11, ('deltahand',), True, 0, 100000, 0, "permille/(mm*s)", False, 'integral gain'),
     12: ParamSpec("KD", 12, ('deltahand',), True, 0, 100000, 0, "permille*s/mm/1000", False, 'derivative gain (on measurement)'),
@@ -875,7 +880,7 @@ PARAMS: dict[int, ParamSpec] = {
     33: ParamSpec("CAL_JOINT_MAP", 33, ('telehand',), True, 0, 11, (6, 8, 7, 3, 5, 4, 0, 2, 1, 9, 11, 10), "", False, 'joint driven by slider [index]; the default is the reference map'),
     34: ParamSpec("FILTER_CUTOFF_HZ", 34, ('telehand',), False, 0, 500, 40, "Hz", False, 'slider first-order low-pass cutoff; 0 disables'),
     35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband (hysteresis on the filtered value)'),
-    36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 2000, "Hz", False, 'full 12-slider scans per second (timer-paced)'),
+    36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 1000, "Hz", False, 'full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries'),
     37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 26 us must fit 80 % of the time'),
     38: ParamSpec("SLIDER_PIN", 38, ('telehand',), True, 0, 15, (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13), "", False, 'analog pin (A0..A15) of slider [index]'),
 }

@@ -238,7 +238,7 @@ class VirtualTeleHand:
                 if key in ("UART0", "UART1", "CONTROL"):
                     ports[key] = value.strip()
 
-    def _kill(self) -> None:
+    def _kill(self) -> int:
         if self._proc.poll() is None:
             self._proc.terminate()
             try:
@@ -248,6 +248,7 @@ class VirtualTeleHand:
                 self._proc.wait()
         self.returncode = self._proc.returncode
         self._close_files()
+        return self.returncode
 
     def _close_files(self) -> None:
         if self._rfile is not None:
@@ -271,16 +272,13 @@ class VirtualTeleHand:
         if self._proc.poll() is None and self._sock is not None:
             with contextlib.suppress(OSError, SimError):
                 self.command("quit", timeout_s=timeout_s)
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 self._proc.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                pass
-        self._kill()
-        assert self.returncode is not None
-        if self._own_log and self.returncode == 0:
+        code = self._kill()
+        if self._own_log and code == 0:
             with contextlib.suppress(OSError):
                 self.log_path.unlink()
-        return self.returncode
+        return code
 
     def __enter__(self) -> VirtualTeleHand:
         return self

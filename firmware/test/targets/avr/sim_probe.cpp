@@ -15,7 +15,10 @@
 //   L          -> "ADCH <h0> ... <h15>"        polled, ADLAR = 1, only ADCH read
 //   R<addr>    -> "EE <addr> <value>"          read one EEPROM byte
 //   W<addr> <v>-> "OK"                         write one EEPROM byte
-//   X<n>       -> "GO", then the next n bytes are echoed back raw, then "DONE"
+//   X<n>       -> "GO", then the next n bytes are echoed back raw, then "DONE".
+//                 The echo is polled with that UART's interrupts off: at 1 Mbaud
+//                 a byte lasts 160 cycles, too few for an RX and a UDRE interrupt
+//                 per byte on both UARTs
 //   S          -> "OK", then toggles streaming: every timer scan (1 kHz) prints
 //                 its ADC line on both UARTs (a busy firmware, for speed tests)
 // At boot it prints "BOOT <n>" on both UARTs after incrementing the counter.
@@ -175,6 +178,71 @@ void scan_start() {
   ADCSRA = static_cast<uint8_t>(ADCSRA | _BV(ADIF) | _BV(ADIE) | _BV(ADSC));
 }
 
+// --- raw echo -----------------------------------------------------------------
+
+// Same bit positions in UART0 and UART1.
+constexpr uint8_t kRxc = _BV(RXC0);
+constexpr uint8_t kUdre = _BV(UDRE0);
+constexpr uint8_t kRxcie = _BV(RXCIE0);
+constexpr uint8_t kUdrie = _BV(UDRIE0);
+constexpr uint8_t kRxReady = kRxc | kUdre;
+
+void echo_done(uint8_t n) {
+  g_port[n].echo_left = 0;
+  ucsrb(n) = static_cast<uint8_t>(ucsrb(n) | kRxcie);
+  puts_(n, "DONE\n");
+}
+
+// "X<n>": reply GO, wait until it is out, then take this UART's receiver off
+// its interrupt: echo_pump() polls it.
+void echo_start(uint8_t n, uint16_t count) {
+  puts_(n, "GO\n");
+  if (count == 0U) {
+    puts_(n, "DONE\n");
+    return;
+  }
+  while ((ucsrb(n) & kUdrie) != 0U) {  // the UDRE ISR switches itself off when done
+  }
+  ucsrb(n) = static_cast<uint8_t>(ucsrb(n) & ~kRxcie);
+  g_port[n].echo_left = count;
+}
+
+bool rx_pending(uint8_t n) { return g_port[n].rx.tail != g_port[n].rx.head; }
+
+// The echo, polled, with constant registers: a few dozen cycles per pass for
+// both UARTs, well inside the 160 cycles of a byte at 1 Mbaud. Bytes the ISR
+// queued before the switch go first. Returns when both are done, or when a
+// UART that is not echoing has input to handle.
+void echo_pump() {
+  uint16_t left0 = g_port[0].echo_left;
+  uint16_t left1 = g_port[1].echo_left;
+  uint8_t b = 0;
+  while (left0 != 0U && rx_pending(0) && (UCSR0A & kUdre) != 0U && get(0, &b)) {
+    UDR0 = b;
+    --left0;
+  }
+  while (left1 != 0U && rx_pending(1) && (UCSR1A & kUdre) != 0U && get(1, &b)) {
+    UDR1 = b;
+    --left1;
+  }
+  while ((left0 != 0U || left1 != 0U) && !(left0 == 0U && rx_pending(0)) && !(left1 == 0U && rx_pending(1))) {
+    if (left0 != 0U && (UCSR0A & kRxReady) == kRxReady) {
+      UDR0 = UDR0;
+      if (--left0 == 0U) {
+        echo_done(0);
+      }
+    }
+    if (left1 != 0U && (UCSR1A & kRxReady) == kRxReady) {
+      UDR1 = UDR1;
+      if (--left1 == 0U) {
+        echo_done(1);
+      }
+    }
+  }
+  g_port[0].echo_left = left0;
+  g_port[1].echo_left = left1;
+}
+
 // --- commands -----------------------------------------------------------------
 
 uint16_t parse_u(const char** s) {
@@ -246,11 +314,7 @@ void command(uint8_t n, const char* s) {
     eeprom_update_byte(reinterpret_cast<uint8_t*>(addr), static_cast<uint8_t>(value));
     puts_(n, "OK\n");
   } else if (c == 'X') {
-    g_port[n].echo_left = parse_u(&s);
-    puts_(n, "GO\n");
-    if (g_port[n].echo_left == 0U) {
-      puts_(n, "DONE\n");
-    }
+    echo_start(n, parse_u(&s));
   } else if (c == 'S') {
     g_stream = !g_stream;
     puts_(n, "OK\n");
@@ -261,14 +325,12 @@ void command(uint8_t n, const char* s) {
 
 void service(uint8_t n) {
   Port& p = g_port[n];
+  if (p.echo_left > 0U) {
+    return;  // echo_pump()'s
+  }
   uint8_t b = 0;
-  while (get(n, &b)) {
-    if (p.echo_left > 0U) {
-      put(n, static_cast<char>(b));
-      if (--p.echo_left == 0U) {
-        puts_(n, "DONE\n");
-      }
-    } else if (b == '\n') {
+  while (p.echo_left == 0U && get(n, &b)) {
+    if (b == '\n') {
       p.line[p.line_len] = '\0';
       if (p.line_len > 0U) {
         command(n, p.line);
@@ -336,6 +398,9 @@ int main() {
     put(n, '\n');
   }
   for (;;) {
+    if (g_port[0].echo_left != 0U || g_port[1].echo_left != 0U) {
+      echo_pump();
+    }
     service(0);
     service(1);
     if (g_stream && g_scan_done) {
