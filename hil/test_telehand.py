@@ -15,9 +15,9 @@ from tilde_sdk.sim.telehand_sim import SLIDER_PINS, SUPPLY_MV
 
 from .conftest import TeleHandRig
 
-REFERENCE_MAP = m.PARAMS[int(m.ParamId.CAL_JOINT_MAP)].default
-assert isinstance(REFERENCE_MAP, tuple)
-UM_PER_COUNT = 20000 / 1023
+_MAP_DEFAULT = m.PARAMS[int(m.ParamId.CAL_JOINT_MAP)].default
+assert isinstance(_MAP_DEFAULT, tuple)
+REFERENCE_MAP: tuple[int, ...] = _MAP_DEFAULT
 
 
 def counts_of(mv: int) -> int:
@@ -278,6 +278,7 @@ def test_fuzzed_input_on_both_uarts_is_survived_and_counted(telehand: TeleHandRi
         ref.feed(bytes(sent))
         for name in ("short", "too_long", "cobs", "crc", "version", "unknown_id", "length"):
             got = getattr(after, f"err_{name}") - getattr(before, f"err_{name}")
-            assert got == getattr(ref.counters, name), f"err_{name}: board counted {got}, sent {getattr(ref.counters, name)}"
+            want = getattr(ref.counters, name)
+            assert got == want, f"err_{name}: board counted {got}, the bytes sent make {want}"
         assert after.rx_lost == before.rx_lost, "bytes were lost before decoding"
         assert after.rx_bytes - before.rx_bytes >= len(sent)
