@@ -13,6 +13,7 @@
 
 protocol_version: 1
 max_payload: 120          # bytes; frames with a longer payload are rejected whole
+twin_baud: 2000000        # the TeleHand-DeltaHand UART (8N1); both boards take it from here
 
 frame:
   doc: >

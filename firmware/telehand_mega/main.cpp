@@ -1,7 +1,7 @@
 // TeleHand (Arduino Mega 2560): board wiring only. Sampling runs in the Timer1 and
 // ADC interrupts (adc_sampler.cpp); everything else lives in common/telehand and is
 // tested natively. USART0 (USB) is the host link, 1 Mbaud by default; USART1 (pins
-// 18/19) is the twin link to the DeltaHand's Serial1 at 1 Mbaud. Both run on
+// 18/19) is the twin link to the DeltaHand's Serial1 at kTwinBaud (2 Mbaud). Both run on
 // uart.cpp rather than HardwareSerial (see there why); the Arduino core still
 // provides init(), micros() and main().
 #include <Arduino.h>
@@ -16,7 +16,6 @@ namespace {
 using tilde::telehand::App;
 using tilde::telehand::Scan;
 
-constexpr unsigned long kTwinBaud = 1000000UL;
 
 tilde::telehand_mega::EepromStorage g_storage;
 App g_app(g_storage, tilde::telehand_mega::g_uart0_tx, tilde::telehand_mega::g_uart1_tx);
@@ -75,7 +74,7 @@ void setup() {
   g_app.begin(entropy);
   // HOST_BAUD is stored; 1 Mbaud by default. The UART interrupts drain the app's queues.
   tilde::telehand_mega::uart_begin(kHost, g_app.config().host_baud);
-  tilde::telehand_mega::uart_begin(kTwin, kTwinBaud);
+  tilde::telehand_mega::uart_begin(kTwin, tilde::proto::kTwinBaud);  // from protocol/tilde.yaml
   g_last_us = micros();
   g_window_start_us = g_last_us;
 }
@@ -89,8 +88,11 @@ void loop() {
   }
   Scan scan;
   if (tilde::telehand_mega::sampler_take(scan)) {
-    g_app.on_scan(scan);
+    g_app.on_scan(scan);  // the twin frame goes out now
+    tilde::telehand_mega::uart_kick(kTwin);
     work = true;
+  } else {
+    work = g_app.poll();  // then the host stream, in the time left
   }
   const uint32_t now = micros();
   work = read_port(kHost, now) || work;

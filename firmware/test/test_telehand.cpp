@@ -140,6 +140,7 @@ TEST_CASE("telehand: scans become calibrated SLIDERS at the stream rate, in join
   size_t frames = 0;
   for (int k = 0; k < 10; ++k) {
     app.on_scan(make_scan(200));
+    app.poll();
     drain(app.host_tx(), g_cap);
     frames += g_cap.n;
     if (g_cap.n == 1U) {
@@ -241,6 +242,7 @@ TEST_CASE("telehand: twin mode forwards SET_TARGETS at the twin rate") {
   size_t twin = 0;
   for (int k = 0; k < 40; ++k) {
     app.on_scan(make_scan(400));
+    app.poll();
     drain(app.twin_tx(), g_cap);
     twin += g_cap.n;
     drain(app.host_tx(), g_cap);

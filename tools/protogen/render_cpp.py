@@ -78,6 +78,7 @@ def render_messages(s: Schema) -> str:
         f"constexpr size_t kMaxFrame = {s.max_frame};  // header + payload + CRC, decoded",
         f"constexpr size_t kMaxEncoded = {s.max_encoded};  // COBS-encoded, without the 0x00 delimiter",
         f"constexpr size_t kJoints = {s.n_joints};",
+        f"constexpr uint32_t kTwinBaud = {s.twin_baud}UL;  // TeleHand-DeltaHand UART",
         "",
     ]
     for e in s.enums:

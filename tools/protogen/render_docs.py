@@ -40,6 +40,7 @@ def render(s: Schema) -> str:
         "another protocol version (`version`), an id this schema lacks (`unknown_id`), a payload length that "
         "does not match the id (`length`). Empty frames (two delimiters in a row) are ignored, so a sender may "
         "prefix 0x00 to resynchronise. The counters are readable with STATS_GET.",
+        f"- The twin link (TeleHand UART1 to DeltaHand Serial1) runs at {s.twin_baud} baud, 8N1.",
         "- The handshake is HELLO -> INFO. The SDK refuses to talk to a board whose protocol version or schema "
         "hash differs from its own and names both.",
         "",

@@ -87,6 +87,7 @@ def render_messages(s: Schema) -> str:
         f"MAX_FRAME = {s.max_frame}",
         f"MAX_ENCODED = {s.max_encoded}",
         f"N_JOINTS = {s.n_joints}",
+        f"TWIN_BAUD = {s.twin_baud}",
     ]
     for e in s.enums:
         o += ["", "", f"class {e.name}(enum.IntEnum):", f'    """{e.doc}"""', ""]
@@ -110,6 +111,7 @@ def render_messages(s: Schema) -> str:
     o += ["}", ""]
     o += ["ENUMS: dict[str, type[enum.IntEnum]] = {" + ", ".join(f'"{e.name}": {e.name}' for e in s.enums) + "}", ""]
     names = ["CRC_SIZE", "ENUMS", "HEADER_SIZE", "MAX_ENCODED", "MAX_FRAME", "MAX_PAYLOAD", "MESSAGES", "N_JOINTS"]
+    names += ["TWIN_BAUD"]
     names += ["PARAMS", "PROTOCOL_VERSION", "SCHEMA_HASH", "ParamId"]
     names += [e.name for e in s.enums] + [b.name for b in s.bitfields] + [m.camel for m in s.messages]
     # isort-style order (constants, then classes), as ruff's RUF022 expects.

@@ -118,6 +118,7 @@ class Param:
 class Schema:
     protocol_version: int
     max_payload: int
+    twin_baud: int
     crc: str
     frame_doc: str
     header: list[dict[str, Any]]
@@ -143,6 +144,7 @@ class Schema:
         return {
             "protocol_version": self.protocol_version,
             "max_payload": self.max_payload,
+            "twin_baud": self.twin_baud,
             "crc": self.crc,
             "header": [(h["name"], h["type"]) for h in self.header],
             "enums": [(e.name, e.type, [(v.name, v.value) for v in e.values]) for e in self.enums],
@@ -184,6 +186,7 @@ def load(path: Path) -> Schema:
     s = Schema(
         protocol_version=int(_req(raw, "protocol_version", "schema")),
         max_payload=int(_req(raw, "max_payload", "schema")),
+        twin_baud=int(_req(raw, "twin_baud", "schema")),
         crc=str(_req(frame, "crc", "frame")),
         frame_doc=str(frame.get("doc", "")).strip(),
         header=list(_req(frame, "header", "frame")),

@@ -11,13 +11,14 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0xCBB33401UL;
+constexpr uint32_t kSchemaHash = 0xB63F68CCUL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
 constexpr size_t kMaxFrame = 126;  // header + payload + CRC, decoded
 constexpr size_t kMaxEncoded = 127;  // COBS-encoded, without the 0x00 delimiter
 constexpr size_t kJoints = 12;
+constexpr uint32_t kTwinBaud = 2000000UL;  // TeleHand-DeltaHand UART
 
 // Which board sent INFO.
 enum class BoardKind : uint8_t {

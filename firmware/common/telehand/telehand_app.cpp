@@ -23,6 +23,7 @@ void App::begin(uint32_t entropy) {
   twin_tx_.consume(twin_tx_.size());
   sliders_phase_ = 0;
   twin_phase_ = 0;
+  sliders_pending_ = false;
   host_seq_ = 0;
   twin_seq_ = 0;
   timing_ = Timing();
@@ -144,15 +145,23 @@ void App::on_scan(const Scan& scan) {
     twin_tx_.push(wire, n);
   }
   if (sliders_due) {
-    proto::Sliders s;
-    s.mcu_time_us = scan.t_us;
+    sliders_.mcu_time_us = scan.t_us;
     for (size_t i = 0; i < kSliders; ++i) {
-      s.raw[i] = filtered_[i];
-      s.joint_um[i] = joint_um_[i];
+      sliders_.raw[i] = filtered_[i];
+      sliders_.joint_um[i] = joint_um_[i];
     }
-    s.status = status();
-    send_host(s);
+    sliders_.status = status();
+    sliders_pending_ = true;
   }
+}
+
+bool App::poll() {
+  if (!sliders_pending_) {
+    return false;
+  }
+  sliders_pending_ = false;
+  send_host(sliders_);
+  return true;
 }
 
 template <typename M>

@@ -43,8 +43,12 @@ class App {
   // stored yet. Calling it again is a reset.
   void begin(uint32_t entropy);
 
-  // A finished scan: filter, calibrate, and queue whatever frames are due.
+  // A finished scan: filter, calibrate, and queue the twin frame if one is due. A due
+  // SLIDERS frame is only noted: poll() builds it, so the latency-critical twin frame
+  // of the next scan never waits behind the host stream.
   void on_scan(const Scan& scan);
+  // Background work (the pending SLIDERS frame). Returns true if it did something.
+  bool poll();
   // Bytes from the host (UART0) and from the twin link (UART1).
   void on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us);
   void on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us);
@@ -83,6 +87,8 @@ class App {
   uint16_t filtered_[kSliders] = {};
   int16_t joint_um_[kSliders] = {};
   uint32_t last_scan_us_ = 0;
+  bool sliders_pending_ = false;
+  proto::Sliders sliders_;  // the pending frame's content, from its own scan
   uint16_t sliders_phase_ = 0;
   uint16_t twin_phase_ = 0;
   uint16_t host_seq_ = 0;

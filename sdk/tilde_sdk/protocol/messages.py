@@ -10,13 +10,14 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xCBB33401
+SCHEMA_HASH = 0xB63F68CC
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
 MAX_FRAME = 126
 MAX_ENCODED = 127
 N_JOINTS = 12
+TWIN_BAUD = 2000000
 
 
 class BoardKind(enum.IntEnum):
@@ -899,6 +900,7 @@ __all__ = [
     "PARAMS",
     "PROTOCOL_VERSION",
     "SCHEMA_HASH",
+    "TWIN_BAUD",
     "Ack",
     "BoardKind",
     "Capability",
