@@ -1,6 +1,7 @@
 # Tilde: one entry point for building, testing and benchmarking everything.
 #   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
-#   make bench [B=g]   benchmarks, all groups or one (protocol)
+#   make bench [B=g]   benchmarks, all groups or one (protocol, telehand)
+#   make demo          the main job on the virtual rig (no hardware)
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
 #   make golden        rewrite protocol/golden.json after a deliberate wire change
 # `make test` runs `make setup` first; system packages come from .ci/install-deps.
@@ -11,7 +12,7 @@ PY := .venv/bin/python
 NATIVE := build/native
 JOBS ?= $(shell nproc)
 B ?= all
-BENCH_GROUPS := protocol
+BENCH_GROUPS := protocol telehand
 
 .PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest hil test bench demo clean \
         $(addprefix bench-,$(BENCH_GROUPS)) firmware
@@ -78,7 +79,10 @@ bench-protocol: native
 	$(NATIVE)/firmware/test/native/tilde_bench_native
 	$(PY) tools/m0_count.py
 
-demo: native
+bench-telehand: native avr-images
+	$(PY) bench/telehand_sim.py
+
+demo: native avr-images
 	$(PY) -m tilde_sdk.demo
 
 clean:
