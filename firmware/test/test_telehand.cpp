@@ -43,7 +43,7 @@ class RamStorage final : public Storage {
 
 // Frames taken out of a transmit queue, decoded.
 struct Captured {
-  static constexpr size_t kMax = 12;
+  static constexpr size_t kMax = 6;  // enough for every case; RAM is tight on the AVR
   uint8_t id[kMax];
   uint8_t payload[kMax][kMaxPayload];
   size_t len[kMax];
