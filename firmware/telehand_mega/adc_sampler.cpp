@@ -53,6 +53,12 @@ void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t
   const uint8_t sreg = SREG;
   cli();
   TIMSK1 = 0;
+  // Stop the ADC first: a conversion in flight must not land in the new scan.
+  ADCSRA = 0;
+  ADCSRA = static_cast<uint8_t>(1U << ADIF);  // writing 1 clears a pending ADC interrupt
+  for (uint8_t i = 0; i < kMaxPins; ++i) {
+    g_acc[i] = 0;
+  }
   g_count = count > kMaxPins ? kMaxPins : count;
   for (uint8_t i = 0; i < g_count; ++i) {
     g_pins[i] = static_cast<uint8_t>(pins[i] & 0x0FU);

@@ -280,3 +280,34 @@ TEST_CASE("telehand: garbage on the host link is counted and the board still ans
   CHECK_EQ(s.err_short + s.err_cobs, 3U);
   CHECK_EQ(s.rx_frames, 2U);  // PING and STATS_GET
 }
+
+TEST_CASE("telehand: a SLIDERS frame the loop had no time for is sent late, never lost") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  drain(app.host_tx(), g_cap);
+  for (int k = 0; k < 3; ++k) {
+    app.on_scan(make_scan(300));  // no poll() in between: the loop was busy
+  }
+  app.poll();
+  drain(app.host_tx(), g_cap);
+  CHECK_EQ(g_cap.n, 3U);
+  for (size_t i = 0; i < g_cap.n; ++i) {
+    CHECK_EQ(g_cap.id[i], Sliders::kId);
+  }
+}
+
+TEST_CASE("telehand: only sampler settings re-arm the sampler") {
+  g_storage.erase();
+  App& app = g_app;
+  app.begin(1);
+  CHECK(app.take_sampler_change());
+  CHECK_FALSE(app.take_sampler_change());
+  set_param(app, param::kCalInvert, 2, 1);
+  CHECK_FALSE(app.take_sampler_change());
+  set_param(app, param::kSliderPin, 2, 15);
+  CHECK(app.take_sampler_change());
+  set_param(app, param::kScanHz, 0, 1250);
+  CHECK(app.take_sampler_change());
+  drain(app.host_tx(), g_cap);
+}

@@ -15,6 +15,9 @@ void SliderFilter::configure(uint16_t cutoff_hz, uint16_t sample_hz, uint8_t dea
 }
 
 uint16_t SliderFilter::update(uint16_t raw) {
+  if (raw > 1023U) {
+    raw = 1023U;  // a 10-bit reading; anything larger would overflow the fixed point
+  }
   const int16_t x = static_cast<int16_t>(raw << 5U);  // 10-bit raw: at most 32736
   if (!primed_) {
     primed_ = true;

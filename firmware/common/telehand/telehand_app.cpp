@@ -44,10 +44,13 @@ void App::begin(uint32_t entropy) {
     record_store(storage_, kUidAddr, kUidMagic, 1, uid_, sizeof uid_);
   }
   dirty_ = false;
+  sampler_applied_ = false;
   apply_config();
 }
 
 void App::apply_config() {
+  const bool sampler = !sampler_applied_ || applied_scan_hz_ != config_.scan_hz ||
+                       applied_oversample_ != config_.oversample || !same_pins();
   for (size_t i = 0; i < kSliders; ++i) {
     filters_[i].configure(config_.filter_cutoff_hz, config_.scan_hz, config_.deadband_counts);
     const uint16_t lo = config_.raw_min[i];
@@ -59,7 +62,24 @@ void App::apply_config() {
     scale_hi_[i] = static_cast<uint16_t>(q16 >> 16U);
     scale_lo_[i] = static_cast<uint16_t>(q16 & 0xFFFFU);
   }
-  sampler_changed_ = true;
+  if (sampler) {
+    applied_scan_hz_ = config_.scan_hz;
+    applied_oversample_ = config_.oversample;
+    for (size_t i = 0; i < kSliders; ++i) {
+      applied_pins_[i] = config_.pin[i];
+    }
+    sampler_applied_ = true;
+    sampler_changed_ = true;
+  }
+}
+
+bool App::same_pins() const {
+  for (size_t i = 0; i < kSliders; ++i) {
+    if (applied_pins_[i] != config_.pin[i]) {
+      return false;
+    }
+  }
+  return true;
 }
 
 bool App::take_sampler_change() {
@@ -109,6 +129,9 @@ void App::compute_joints() {
 }
 
 void App::on_scan(const Scan& scan) {
+  // A SLIDERS frame still waiting (the loop was busy, e.g. decoding a burst of input)
+  // goes out now rather than be overwritten: late, never lost.
+  poll();
   for (size_t i = 0; i < kSliders; ++i) {
     filtered_[i] = filters_[i].update(scan.raw[i]);
   }

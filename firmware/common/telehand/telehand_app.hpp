@@ -69,6 +69,7 @@ class App {
 
  private:
   void apply_config();
+  bool same_pins() const;
   void compute_joints();
   void handle(const proto::FrameView& f, proto::Port port, uint32_t now_us);
   void handle_config_store(const proto::FrameView& f, uint8_t action);
@@ -96,6 +97,11 @@ class App {
   bool calibration_defaults_ = false;
   bool dirty_ = false;
   bool sampler_changed_ = true;
+  // What the sampler runs with, so only changes to these re-arm it.
+  bool sampler_applied_ = false;
+  uint16_t applied_scan_hz_ = 0;
+  uint8_t applied_oversample_ = 0;
+  uint8_t applied_pins_[kSliders] = {};
   uint8_t uid_[16] = {};
   Timing timing_ = {};
   uint32_t rx_lost_[2] = {0, 0};
