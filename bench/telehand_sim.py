@@ -15,6 +15,7 @@ Prints `BENCH <name> <value> <unit>` lines. Run with `make bench B=telehand`.
 from __future__ import annotations
 
 import argparse
+import itertools
 import random
 import statistics
 import tempfile
@@ -37,14 +38,20 @@ def wait_sim(sim: VirtualTeleHand, us: int) -> None:
 
 
 def sliders_rate(dev: Device, sim: VirtualTeleHand, seconds: float) -> tuple[float, float]:
-    """SLIDERS frames received per MCU second, and the scan period from their stamps."""
+    """SLIDERS frames received per MCU second, and the scans per second their stamps show
+    (SLIDERS_HZ = SCAN_HZ by default, so consecutive frames carry consecutive scans)."""
+    stamps: list[int] = []
+    unsubscribe = dev.subscribe(m.Sliders, lambda rec: stamps.append(rec.message.mcu_time_us))  # type: ignore[attr-defined]
     first = dev.wait_for(m.Sliders, timeout=10.0)
     n0 = dev.link.streams["SLIDERS"].frames
     wait_sim(sim, int(seconds * 1e6))
     last = dev.wait_for(m.Sliders, timeout=10.0)
     n1 = dev.link.streams["SLIDERS"].frames
+    unsubscribe()
     span = (last.mcu_time_us - first.mcu_time_us) / 1e6
-    return (n1 - n0) / span, span
+    gaps = [b - a for a, b in itertools.pairwise(stamps)]
+    scan_hz = 1e6 / statistics.mean(gaps) if gaps else 0.0
+    return (n1 - n0) / span, scan_hz
 
 
 def twin_frames(trace: Path, after_cycle: int) -> list[tuple[int, m.SetTargets]]:
@@ -80,9 +87,9 @@ def main() -> None:
     trace = tmp / "trace.txt"
     with VirtualTeleHand(mode="fast", trace=trace, eeprom=tmp / "eeprom.bin") as sim, Device(sim.uart0) as dev:
         # Defaults: SCAN_HZ 1000, SLIDERS_HZ 1000, twin off.
-        rate, span = sliders_rate(dev, sim, args.seconds)
+        rate, scan_hz = sliders_rate(dev, sim, args.seconds)
         st = dev.stats()
-        print(f"BENCH telehand.scan_hz {st.loop_hz} Hz")
+        print(f"BENCH telehand.scan_hz {scan_hz:.1f} Hz (from SLIDERS stamps; STATS.loop_hz {st.loop_hz})")
         print(f"BENCH telehand.stream_hz_1mbaud {rate:.1f} Hz")
         print(f"BENCH telehand.cpu_idle_pct {st.idle_permille / 10:.1f} % (scan 1 kHz, SLIDERS 1 kHz, twin off)")
         print(f"BENCH telehand.scan_overruns {st.loop_overruns} scans")
@@ -137,10 +144,10 @@ def main() -> None:
         dev.set_param("HOST_BAUD", 115200)
         dev.store_config()
         sim.reset()
+        dev.timeout = 2.0  # the board is booting
         dev.hello()
         rate_115k, _ = sliders_rate(dev, sim, args.seconds)
         print(f"BENCH telehand.stream_hz_115200 {rate_115k:.1f} Hz (frames beyond the link are dropped and counted)")
-        _ = span
 
 
 if __name__ == "__main__":

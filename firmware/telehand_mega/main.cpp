@@ -54,7 +54,7 @@ void update_timing(uint32_t now) {
   }
   const tilde::telehand_mega::SamplerStats s = tilde::telehand_mega::sampler_stats_take();
   tilde::telehand::Timing t;
-  t.loop_hz = static_cast<uint16_t>(((s.scans - g_scans_at_window) * 1000000ULL) / elapsed);
+  t.loop_hz = static_cast<uint16_t>(((s.scans - g_scans_at_window) * 1000000ULL + elapsed / 2U) / elapsed);
   t.jitter_us = s.jitter_us;
   t.overruns = s.overruns + s.skipped;
   t.idle_permille = static_cast<uint16_t>((static_cast<uint64_t>(g_idle_us) * 1000U) / elapsed);
