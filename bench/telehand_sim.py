@@ -82,6 +82,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per rate measurement")
     ap.add_argument("--steps", type=int, default=400, help="slider steps for the latency figure")
+    ap.add_argument("--sliders-twin-hz", type=int, default=None, help="override SLIDERS_TWIN_HZ (diagnostics)")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="tilde_bench_"))
     trace = tmp / "trace.txt"
@@ -95,6 +96,8 @@ def main() -> None:
         print(f"BENCH telehand.scan_overruns {st.loop_overruns} scans")
 
         # Twin on at its default rate; the host stream at SLIDERS_TWIN_HZ.
+        if args.sliders_twin_hz is not None:
+            dev.set_param("SLIDERS_TWIN_HZ", args.sliders_twin_hz)
         dev.set_mode(m.Mode.TWIN)
         wait_sim(sim, 1_200_000)
         st = dev.stats()
