@@ -8,7 +8,7 @@ Prints `BENCH <name> <value> <unit>` lines. Run with `make bench B=telehand`.
 - telehand.latency_p99_ms: slider voltage step at the pin (the simulator's ADC input
   change, exact cycle) to the last bit of the first twin SET_TARGETS frame on UART1
   that carries it (its delimiter's stamp + one byte time), over many steps at random
-  phases.
+  phases; also with the other 11 sliders moving all the while (_others_moving).
 - telehand.cpu_idle_pct: the firmware's own idle measure (STATS.idle_permille).
 """
 
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import random
 import statistics
 import tempfile
@@ -28,7 +29,7 @@ from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.telehand_sim import SLIDER_PINS, VirtualTeleHand
 
 CPU_HZ = 16_000_000
-BYTE_CYCLES_1MBAUD = 160
+BYTE_CYCLES_TWIN = CPU_HZ * 10 // m.TWIN_BAUD  # one 8N1 byte on the twin link
 
 
 def wait_sim(sim: VirtualTeleHand, us: int) -> None:
@@ -78,6 +79,46 @@ def adc_events(trace: Path, ch: int) -> list[tuple[int, int]]:
     return events
 
 
+def step_latency(sim: VirtualTeleHand, trace: Path, steps: int, others_moving: bool) -> tuple[float, float, float, int]:
+    """Steps slider 0 (pin A0, joint 6; scanned first, so it waits longest) at random
+    phases 20 ms apart; optionally the other 11 sliders move all the while."""
+    rng = random.Random(7)
+    slider = 0
+    pin = SLIDER_PINS[slider]
+    joint = m.PARAMS[int(m.ParamId.CAL_JOINT_MAP)].default_for(slider)
+    levels = (1500, 3500)
+    start_us = sim.time_us() + 100_000
+    start_cycle = start_us * 16
+    for k in range(steps):
+        sim.set_mv(pin, levels[k % 2], at_us=start_us + k * 20_000 + rng.randrange(20_000 - 3_000))
+    if others_moving:
+        for t in range(0, steps * 20_000, 2_000):
+            for s in range(1, 12):
+                mv = 2500 + int(2000 * math.sin(2 * math.pi * (0.5 + 0.2 * s) * t / 1e6 + s))
+                sim.set_mv(SLIDER_PINS[s], mv, at_us=start_us + t)
+    wait_sim(sim, steps * 20_000 + 150_000)
+    sim.stats()  # flushes the trace
+    events = [(c, mv) for c, mv in adc_events(trace, pin) if c >= start_cycle]
+    frames = twin_frames(trace, start_cycle - 40_000 * 16)
+    lat_ms: list[float] = []
+    fi = 0
+    for c_step, _mv in events:
+        while fi < len(frames) and frames[fi][0] <= c_step:
+            fi += 1
+        if fi == 0 or fi >= len(frames):
+            continue
+        before = frames[fi - 1][1].target_um[joint]
+        j = fi
+        while j < len(frames) and abs(frames[j][1].target_um[joint] - before) < 100:
+            j += 1
+        if j < len(frames):
+            done = frames[j][0] + BYTE_CYCLES_TWIN
+            lat_ms.append((done - c_step) / CPU_HZ * 1e3)
+    lat_ms.sort()
+    p99 = lat_ms[min(len(lat_ms) - 1, int(0.99 * len(lat_ms)))]
+    return p99, statistics.median(lat_ms), lat_ms[-1], len(lat_ms)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per rate measurement")
@@ -108,50 +149,21 @@ def main() -> None:
         )
         print(f"BENCH telehand.twin_tx_dropped {twin.tx_dropped} frames")
 
-        # Latency: steps on slider 0 (pin A0, joint 6) at random phases, 20 ms apart.
-        rng = random.Random(7)
-        slider = 0
-        pin = SLIDER_PINS[slider]
-        joint = m.PARAMS[int(m.ParamId.CAL_JOINT_MAP)].default_for(slider)
-        levels = (1500, 3500)
-        start_us = sim.time_us() + 50_000
-        start_cycle = start_us * 16
-        for k in range(args.steps):
-            sim.set_mv(pin, levels[k % 2], at_us=start_us + k * 20_000 + rng.randrange(20_000 - 3_000))
-        wait_sim(sim, args.steps * 20_000 + 100_000)
-        sim.stats()  # flushes the trace
-        steps = [(c, mv) for c, mv in adc_events(trace, pin) if c >= start_cycle]
-        frames = twin_frames(trace, start_cycle - 40_000 * 16)
-        lat_ms: list[float] = []
-        fi = 0
-        for c_step, _mv in steps:
-            while fi < len(frames) and frames[fi][0] <= c_step:
-                fi += 1
-            if fi == 0 or fi >= len(frames):
-                continue
-            before = frames[fi - 1][1].target_um[joint]
-            j = fi
-            while j < len(frames) and abs(frames[j][1].target_um[joint] - before) < 100:
-                j += 1
-            if j < len(frames):
-                done = frames[j][0] + BYTE_CYCLES_1MBAUD
-                lat_ms.append((done - c_step) / CPU_HZ * 1e3)
-        lat_ms.sort()
-        p99 = lat_ms[min(len(lat_ms) - 1, int(0.99 * len(lat_ms)))]
-        print(f"BENCH telehand.latency_p99_ms {p99:.3f} ms ({len(lat_ms)} steps)")
-        print(f"BENCH telehand.latency_median_ms {statistics.median(lat_ms):.3f} ms")
-        print(f"BENCH telehand.latency_max_ms {lat_ms[-1]:.3f} ms")
+        for moving in (False, True):
+            p99, median, worst, n = step_latency(sim, trace, args.steps, others_moving=moving)
+            tag = "_others_moving" if moving else ""
+            print(f"BENCH telehand.latency_p99_ms{tag} {p99:.3f} ms ({n} steps on slider 0)")
+            print(f"BENCH telehand.latency_median_ms{tag} {median:.3f} ms")
+            print(f"BENCH telehand.latency_max_ms{tag} {worst:.3f} ms")
 
-        # 115200 baud: stored, applied at the next reset.
+        # 115200 baud: stored, applied at the next boot (a fresh simulator on the same EEPROM).
         dev.set_mode(m.Mode.IDLE)
         dev.set_param("HOST_BAUD", 115200)
         dev.store_config()
-        sim.reset()
-        dev.timeout = 2.0  # the board is booting
-        dev.hello()
+    with VirtualTeleHand(mode="fast", eeprom=tmp / "eeprom.bin") as sim, Device(sim.uart0, timeout=2.0) as dev:
+        assert dev.get_param("HOST_BAUD") == 115200
         rate_115k, _ = sliders_rate(dev, sim, args.seconds)
         print(f"BENCH telehand.stream_hz_115200 {rate_115k:.1f} Hz (frames beyond the link are dropped and counted)")
-
 
 if __name__ == "__main__":
     main()

@@ -27,6 +27,9 @@ uint16_t SliderFilter::update(uint16_t raw) {
     return out_;
   }
   int16_t y = y_q5_;
+  if (x == y) {
+    return out_;  // settled on a still slider: the common case, and the cheap one
+  }
   const int16_t d = static_cast<int16_t>(x - y);
   if (alpha_q8_ == 256) {
     y = x;

@@ -56,11 +56,17 @@ void App::apply_config() {
     const uint16_t lo = config_.raw_min[i];
     const uint16_t hi = config_.raw_max[i];
     const uint16_t span = lo < hi ? static_cast<uint16_t>(hi - lo) : static_cast<uint16_t>(lo - hi);
-    // um per count in Q16, split in two 16-bit halves so the per-frame product is two
-    // 16x16->32 multiplies on the AVR (no 32-bit multiply, no division), exact to 1 um.
+    // um per count: Q8 in 16 bits where it fits (spans >= 79 counts), else Q16 split in
+    // two 16-bit halves; either way 16x16->32 multiplies only, no division, within 2 um.
     const uint32_t q16 = (static_cast<uint32_t>(kStrokeUm) * 65536U + span / 2U) / (span == 0U ? 1U : span);
-    scale_hi_[i] = static_cast<uint16_t>(q16 >> 16U);
-    scale_lo_[i] = static_cast<uint16_t>(q16 & 0xFFFFU);
+    const uint32_t q8 = (q16 + 128U) >> 8U;
+    if (q8 <= 0xFFFFU) {
+      scale_hi_[i] = 0xFFFFU;  // marks the Q8 form, held in scale_lo_
+      scale_lo_[i] = static_cast<uint16_t>(q8);
+    } else {
+      scale_hi_[i] = static_cast<uint16_t>(q16 >> 16U);
+      scale_lo_[i] = static_cast<uint16_t>(q16 & 0xFFFFU);
+    }
   }
   if (sampler) {
     applied_scan_hz_ = config_.scan_hz;
@@ -116,7 +122,12 @@ void App::compute_joints() {
       v = v > lo ? lo : (v < hi ? hi : v);
       d = static_cast<uint16_t>(lo - v);
     }
-    uint32_t um = static_cast<uint32_t>(d) * scale_hi_[i] + ((static_cast<uint32_t>(d) * scale_lo_[i] + 32768U) >> 16U);
+    // Spans of 79 counts or more (every real calibration) fit the scale in Q8 and take
+    // one 16x16 multiply; narrower ones use the Q16 scale split in two halves.
+    uint32_t um = scale_hi_[i] == 0xFFFFU
+                      ? (static_cast<uint32_t>(d) * scale_lo_[i] + 128U) >> 8U
+                      : static_cast<uint32_t>(d) * scale_hi_[i] +
+                            ((static_cast<uint32_t>(d) * scale_lo_[i] + 32768U) >> 16U);
     if (um > static_cast<uint32_t>(kStrokeUm)) {
       um = static_cast<uint32_t>(kStrokeUm);
     }
