@@ -165,5 +165,6 @@ def main() -> None:
         rate_115k, _ = sliders_rate(dev, sim, args.seconds)
         print(f"BENCH telehand.stream_hz_115200 {rate_115k:.1f} Hz (frames beyond the link are dropped and counted)")
 
+
 if __name__ == "__main__":
     main()
