@@ -39,20 +39,16 @@ def wait_sim(sim: VirtualTeleHand, us: int) -> None:
 
 
 def sliders_rate(dev: Device, sim: VirtualTeleHand, seconds: float) -> tuple[float, float]:
-    """SLIDERS frames received per MCU second, and the scans per second their stamps show
-    (SLIDERS_HZ = SCAN_HZ by default, so consecutive frames carry consecutive scans)."""
+    """SLIDERS frames received per MCU second (received frames over the span of their
+    own stamps), and the scan rate the stamps show (SLIDERS_HZ = SCAN_HZ by default, so
+    consecutive frames carry consecutive scans)."""
     stamps: list[int] = []
     unsubscribe = dev.subscribe(m.Sliders, lambda rec: stamps.append(rec.message.mcu_time_us))  # type: ignore[attr-defined]
-    first = dev.wait_for(m.Sliders, timeout=10.0)
-    n0 = dev.link.streams["SLIDERS"].frames
     wait_sim(sim, int(seconds * 1e6))
-    last = dev.wait_for(m.Sliders, timeout=10.0)
-    n1 = dev.link.streams["SLIDERS"].frames
     unsubscribe()
-    span = (last.mcu_time_us - first.mcu_time_us) / 1e6
+    span_s = (stamps[-1] - stamps[0]) / 1e6
     gaps = [b - a for a, b in itertools.pairwise(stamps)]
-    scan_hz = 1e6 / statistics.mean(gaps) if gaps else 0.0
-    return (n1 - n0) / span, scan_hz
+    return (len(stamps) - 1) / span_s, 1e6 / statistics.median(gaps)
 
 
 def twin_frames(trace: Path, after_cycle: int) -> list[tuple[int, m.SetTargets]]:
