@@ -113,7 +113,7 @@ def test_config_errors_are_precise(telehand_device: Device) -> None:
     from tilde_sdk.errors import NackError
 
     with pytest.raises(NackError) as err:
-        telehand_device.set_param("OVERSAMPLE", 4)  # 2000 Hz x 12 x 4 conversions does not fit
+        telehand_device.set_param("ADC_CLOCK_KHZ", 125)  # 12 conversions a scan at 1 kHz do not fit
     assert err.value.code == m.Error.OUT_OF_RANGE
     assert err.value.detail == m.ParamId.SCAN_HZ
     with pytest.raises(NackError) as err:

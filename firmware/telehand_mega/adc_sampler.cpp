@@ -9,7 +9,6 @@ namespace telehand_mega {
 namespace {
 
 constexpr uint8_t kMaxPins = telehand::kSliders;
-constexpr uint8_t kPrescaler32 = (1U << ADPS2) | (1U << ADPS0);
 
 uint8_t g_pins[kMaxPins];
 uint8_t g_count = 0;
@@ -49,7 +48,7 @@ inline void start_conversion() { ADCSRA = static_cast<uint8_t>(ADCSRA | (1U << A
 
 }  // namespace
 
-void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t oversample) {
+void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t oversample, uint8_t prescaler_bits) {
   const uint8_t sreg = SREG;
   cli();
   TIMSK1 = 0;
@@ -79,7 +78,7 @@ void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t
     }
   }
   ADCSRB = 0;  // no auto trigger: each conversion is started by an ISR
-  ADCSRA = static_cast<uint8_t>((1U << ADEN) | (1U << ADIE) | kPrescaler32);
+  ADCSRA = static_cast<uint8_t>((1U << ADEN) | (1U << ADIE) | (prescaler_bits & 0x07U));
   // Timer1: CTC on OCR1A, clk/8 = 2 MHz.
   TCCR1A = 0;
   TCCR1B = static_cast<uint8_t>((1U << WGM12) | (1U << CS11));

@@ -3,10 +3,10 @@
 // Timer1 (CTC, 2 MHz tick) fires once per scan period; its ISR starts the first
 // conversion, and each ADC-complete ISR stores the result, moves the mux and starts
 // the next, so every conversion samples the pin the mux was set to at its start.
-// ADC clock: 16 MHz / 32 = 500 kHz, 26 us per conversion: within the datasheet's
-// 10-bit range in practice (its 200 kHz figure is for full accuracy; above it the
-// ENOB falls to about 9-9.5 bits at 500 kHz, below the slider pots' own jitter),
-// and fast enough for 12 pins x 2 kHz (62 % of the time) with room for oversampling.
+// ADC clock: ADC_CLOCK_KHZ, 1 MHz by default (prescaler 16, 13 us a conversion,
+// 170 us a scan): the datasheet's full 10 bits need 200 kHz or less; at 1 MHz it is
+// about 9 effective bits, and the low-pass averages that noise. The short scan is
+// what keeps the twin latency under 2 ms; see docs/telehand.md.
 #pragma once
 
 #include <stdint.h>
@@ -24,7 +24,7 @@ struct SamplerStats {
 };
 
 // (Re)starts sampling; safe to call while running.
-void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t oversample);
+void sampler_begin(const uint8_t* pins, uint8_t count, uint16_t scan_hz, uint8_t oversample, uint8_t prescaler_bits);
 // Copies the newest finished scan, if one is newer than the last taken. Averages the
 // oversampled sums. Call from the main loop.
 bool sampler_take(telehand::Scan& out);

@@ -84,7 +84,7 @@ void loop() {
   if (g_app.take_sampler_change()) {
     const tilde::telehand::Config& c = g_app.config();
     tilde::telehand_mega::sampler_begin(c.pin, static_cast<uint8_t>(tilde::telehand::kSliders), c.scan_hz,
-                                        c.oversample);
+                                        c.oversample, tilde::telehand::adc_prescaler_bits(c.adc_clock_khz));
   }
   Scan scan;
   if (tilde::telehand_mega::sampler_take(scan)) {

@@ -167,7 +167,7 @@ TEST_CASE("telehand: CONFIG errors are precise and change nothing") {
   set_param(app, param::kHostBaud, 0, 4800);       // below the schema minimum
   set_param(app, param::kKp, 0, 10);               // a DeltaHand parameter
   set_param(app, param::kCalRawMin, 12, 0);        // index out of range
-  set_param(app, param::kOversample, 0, 4);        // 1000 Hz x 12 x 4 x 26 us > 80 %
+  set_param(app, param::kAdcClockKhz, 0, 125);     // 1000 Hz x 12 x 13 clocks > 80 % of 125 kHz
   drain(app.host_tx(), g_cap);
   REQUIRE(g_cap.n == 5U);
   const Error expect[5] = {Error::OUT_OF_RANGE, Error::OUT_OF_RANGE, Error::UNKNOWN_PARAM, Error::BAD_INDEX,
@@ -181,6 +181,13 @@ TEST_CASE("telehand: CONFIG errors are precise and change nothing") {
   }
   CHECK_EQ(app.config().scan_hz, 1000U);
   CHECK_EQ(app.config().oversample, 1U);
+  CHECK_EQ(app.config().adc_clock_khz, 1000U);
+  set_param(app, param::kAdcClockKhz, 0, 300);  // not one of the four clocks
+  drain(app.host_tx(), g_cap);
+  REQUIRE(g_cap.n == 1U);
+  Nack bad;
+  REQUIRE(unpack(g_cap.payload[0], g_cap.len[0], bad));
+  CHECK_EQ(bad.error, static_cast<uint8_t>(Error::BAD_VALUE));
 }
 
 TEST_CASE("telehand: a saved calibration survives a reset; a corrupt one falls back") {

@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0xB63F68CCUL;
+constexpr uint32_t kSchemaHash = 0x7DB7099CUL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -778,6 +778,7 @@ constexpr uint16_t kFilterCutoffHz = 34;
 constexpr uint16_t kDeadbandCounts = 35;
 constexpr uint16_t kScanHz = 36;
 constexpr uint16_t kOversample = 37;
+constexpr uint16_t kAdcClockKhz = 39;
 constexpr uint16_t kSliderPin = 38;
 }  // namespace param
 
@@ -870,6 +871,9 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
       return true;
     case param::kOversample:
       out = ParamInfo{param::kOversample, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(1), INT32_C(4)};
+      return true;
+    case param::kAdcClockKhz:
+      out = ParamInfo{param::kAdcClockKhz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(125), INT32_C(1000)};
       return true;
     case param::kSliderPin:
       out = ParamInfo{param::kSliderPin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(15)};
@@ -969,6 +973,9 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
     case param::kOversample:
       (void)index;
       return INT32_C(1);
+    case param::kAdcClockKhz:
+      (void)index;
+      return INT32_C(1000);
     case param::kSliderPin:
       switch (index) {
         case 0: return INT32_C(0);

@@ -50,7 +50,8 @@ void App::begin(uint32_t entropy) {
 
 void App::apply_config() {
   const bool sampler = !sampler_applied_ || applied_scan_hz_ != config_.scan_hz ||
-                       applied_oversample_ != config_.oversample || !same_pins();
+                       applied_oversample_ != config_.oversample || applied_adc_khz_ != config_.adc_clock_khz ||
+                       !same_pins();
   for (size_t i = 0; i < kSliders; ++i) {
     filters_[i].configure(config_.filter_cutoff_hz, config_.scan_hz, config_.deadband_counts);
     const uint16_t lo = config_.raw_min[i];
@@ -71,6 +72,7 @@ void App::apply_config() {
   if (sampler) {
     applied_scan_hz_ = config_.scan_hz;
     applied_oversample_ = config_.oversample;
+    applied_adc_khz_ = config_.adc_clock_khz;
     for (size_t i = 0; i < kSliders; ++i) {
       applied_pins_[i] = config_.pin[i];
     }

@@ -101,6 +101,7 @@ class App {
   bool sampler_applied_ = false;
   uint16_t applied_scan_hz_ = 0;
   uint8_t applied_oversample_ = 0;
+  uint16_t applied_adc_khz_ = 0;
   uint8_t applied_pins_[kSliders] = {};
   uint8_t uid_[16] = {};
   Timing timing_ = {};

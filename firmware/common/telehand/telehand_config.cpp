@@ -21,6 +21,7 @@ void config_defaults(Config& c) {
   c.deadband_counts = static_cast<uint8_t>(proto::param_default(param::kDeadbandCounts, 0));
   c.scan_hz = static_cast<uint16_t>(proto::param_default(param::kScanHz, 0));
   c.oversample = static_cast<uint8_t>(proto::param_default(param::kOversample, 0));
+  c.adc_clock_khz = static_cast<uint16_t>(proto::param_default(param::kAdcClockKhz, 0));
   c.sliders_hz = static_cast<uint16_t>(proto::param_default(param::kSlidersHz, 0));
   c.sliders_twin_hz = static_cast<uint16_t>(proto::param_default(param::kSlidersTwinHz, 0));
   c.twin_hz = static_cast<uint16_t>(proto::param_default(param::kTwinHz, 0));
@@ -57,6 +58,7 @@ Error config_get(const Config& c, uint16_t id, uint8_t index, int32_t& value) {
     case param::kDeadbandCounts: value = c.deadband_counts; break;
     case param::kScanHz: value = c.scan_hz; break;
     case param::kOversample: value = c.oversample; break;
+    case param::kAdcClockKhz: value = c.adc_clock_khz; break;
     case param::kSlidersHz: value = c.sliders_hz; break;
     case param::kSlidersTwinHz: value = c.sliders_twin_hz; break;
     case param::kTwinHz: value = c.twin_hz; break;
@@ -67,11 +69,22 @@ Error config_get(const Config& c, uint16_t id, uint8_t index, int32_t& value) {
   return Error::NONE;
 }
 
+uint8_t adc_prescaler_bits(uint16_t clock_khz) {
+  switch (clock_khz) {
+    case 125: return 7;  // /128
+    case 250: return 6;  // /64
+    case 500: return 5;  // /32
+    case 1000: return 4; // /16
+    default: return 0;
+  }
+}
+
 namespace {
 
-bool adc_budget_ok(uint16_t scan_hz, uint8_t oversample) {
-  const uint32_t busy_us = static_cast<uint32_t>(kSliders) * oversample * kConversionUs;
-  return busy_us * scan_hz <= 1000UL * kMaxAdcLoadPermille;
+bool adc_budget_ok(uint16_t scan_hz, uint8_t oversample, uint16_t clock_khz) {
+  // Conversion clocks per second against the ADC clock, within the load limit.
+  const uint32_t clocks = static_cast<uint32_t>(kSliders) * oversample * kConversionClocks * scan_hz;
+  return clocks <= static_cast<uint32_t>(clock_khz) * kMaxAdcLoadPermille;
 }
 
 }  // namespace
@@ -110,7 +123,7 @@ Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t&
       break;
     case param::kDeadbandCounts: c.deadband_counts = v8; break;
     case param::kScanHz:
-      if (!adc_budget_ok(v16, c.oversample)) {
+      if (!adc_budget_ok(v16, c.oversample, c.adc_clock_khz)) {
         detail = param::kOversample;
         return Error::OUT_OF_RANGE;
       }
@@ -124,7 +137,7 @@ Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t&
       c.scan_hz = v16;
       break;
     case param::kOversample:
-      if (!adc_budget_ok(c.scan_hz, v8)) {
+      if (!adc_budget_ok(c.scan_hz, v8, c.adc_clock_khz)) {
         detail = param::kScanHz;
         return Error::OUT_OF_RANGE;
       }
@@ -152,6 +165,16 @@ Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t&
       c.twin_hz = v16;
       break;
     case param::kTwinEnable: c.twin_enable = v8; break;
+    case param::kAdcClockKhz:
+      if (adc_prescaler_bits(v16) == 0U) {
+        return Error::BAD_VALUE;
+      }
+      if (!adc_budget_ok(c.scan_hz, c.oversample, v16)) {
+        detail = param::kScanHz;
+        return Error::OUT_OF_RANGE;
+      }
+      c.adc_clock_khz = v16;
+      break;
     case param::kHostBaud: c.host_baud = static_cast<uint32_t>(value); break;
     default: return Error::UNKNOWN_PARAM;
   }
@@ -176,7 +199,8 @@ void pack_config(const Config& c, uint8_t* p) {
   p = proto::put_u16(p, c.sliders_twin_hz);
   p = proto::put_u16(p, c.twin_hz);
   *p++ = c.twin_enable;
-  proto::put_u32(p, c.host_baud);
+  p = proto::put_u32(p, c.host_baud);
+  proto::put_u16(p, c.adc_clock_khz);
 }
 
 // Every field is range-checked again on load: a record with a valid CRC but values
@@ -205,14 +229,17 @@ bool unpack_config(const uint8_t* p, Config& out) {
   const uint16_t twin = proto::get_u16(q + 10);
   const uint8_t twin_enable = q[12];
   const uint32_t host_baud = proto::get_u32(q + 13);
+  const uint16_t adc_clock = proto::get_u16(q + 17);
   // Rates first lowered to their minimum so the cross-checks pass in any order.
   c.sliders_hz = 0;
   c.sliders_twin_hz = 0;
   c.twin_hz = 10;
   c.filter_cutoff_hz = 0;
   c.oversample = 1;
+  c.adc_clock_khz = 1000;
   if (config_set(c, param::kScanHz, 0, scan, detail) != Error::NONE ||
       config_set(c, param::kOversample, 0, oversample, detail) != Error::NONE ||
+      config_set(c, param::kAdcClockKhz, 0, adc_clock, detail) != Error::NONE ||
       config_set(c, param::kSlidersHz, 0, sliders, detail) != Error::NONE ||
       config_set(c, param::kSlidersTwinHz, 0, sliders_twin, detail) != Error::NONE ||
       config_set(c, param::kTwinHz, 0, twin, detail) != Error::NONE ||

@@ -14,8 +14,8 @@ namespace telehand {
 
 constexpr size_t kSliders = proto::kJoints;
 constexpr int32_t kStrokeUm = 20000;
-// One conversion at the 500 kHz ADC clock (prescaler 32): 13 cycles of 2 us.
-constexpr uint32_t kConversionUs = 26;
+// A conversion is 13 ADC clocks (ADC_CLOCK_KHZ).
+constexpr uint32_t kConversionClocks = 13;
 // The sampler may use at most this share of each scan period, in permille.
 constexpr uint32_t kMaxAdcLoadPermille = 800;
 
@@ -29,6 +29,7 @@ struct Config {
   uint8_t deadband_counts;
   uint16_t scan_hz;
   uint8_t oversample;
+  uint16_t adc_clock_khz;  // 125, 250, 500 or 1000
   uint16_t sliders_hz;
   uint16_t sliders_twin_hz;  // the host stream's rate while twin forwarding is on
   uint16_t twin_hz;
@@ -45,14 +46,17 @@ proto::Error config_get(const Config& c, uint16_t param, uint8_t index, int32_t&
 // the ADC time budget). On error `c` is unchanged and `detail` names the limit.
 proto::Error config_set(Config& c, uint16_t param, uint8_t index, int32_t value, uint16_t& detail);
 
+// ADC prescaler bits (ADPS2:0) for a clock, or 0 if the clock is not one of the four.
+uint8_t adc_prescaler_bits(uint16_t clock_khz);
+
 // True when the joint map is a permutation of 0..11.
 bool joint_map_valid(const Config& c);
 
 // Persistence: one versioned, CRC-checked record.
 constexpr uint16_t kConfigAddr = 0x0000;
 constexpr uint16_t kConfigMagic = 0x4C54;  // "TL"
-constexpr uint8_t kConfigVersion = 3;
-constexpr size_t kConfigPayload = 4U * kSliders + 3U * kSliders + 2U + 1U + 2U + 1U + 2U + 2U + 2U + 1U + 4U;
+constexpr uint8_t kConfigVersion = 4;
+constexpr size_t kConfigPayload = 4U * kSliders + 3U * kSliders + 2U + 1U + 2U + 1U + 2U + 2U + 2U + 1U + 4U + 2U;
 
 bool config_save(Storage& s, const Config& c);
 // Loads the stored config; on a missing or corrupt record leaves the defaults in `c`

@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xB63F68CC
+SCHEMA_HASH = 0x7DB7099C
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -134,6 +134,7 @@ class ParamId(enum.IntEnum):
     DEADBAND_COUNTS = 35
     SCAN_HZ = 36
     OVERSAMPLE = 37
+    ADC_CLOCK_KHZ = 39
     SLIDER_PIN = 38
 
 
@@ -883,6 +884,7 @@ PARAMS: dict[int, ParamSpec] = {
     35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband (hysteresis on the filtered value)'),
     36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 1000, "Hz", False, 'full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries'),
     37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 26 us must fit 80 % of the time'),
+    39: ParamSpec("ADC_CLOCK_KHZ", 39, ('telehand',), False, 125, 1000, 1000, "kHz", False, "ADC clock, one of 125, 250, 500, 1000 (prescaler 128 to 16); a conversion is 13 clocks. 1000 gives the lowest twin latency at about 9 effective bits (the low-pass averages the noise); 250 or less gives the datasheet's full 10-bit accuracy"),
     38: ParamSpec("SLIDER_PIN", 38, ('telehand',), True, 0, 15, (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13), "", False, 'analog pin (A0..A15) of slider [index]'),
 }
 
