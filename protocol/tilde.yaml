@@ -326,6 +326,6 @@ params:
   - {name: FILTER_CUTOFF_HZ, id: 34, boards: [telehand], min: 0, max: 500, default: 40, unit: Hz, doc: "slider first-order low-pass cutoff; 0 disables"}
   - {name: DEADBAND_COUNTS, id: 35, boards: [telehand], min: 0, max: 16, default: 1, unit: counts, doc: "slider jitter deadband (hysteresis on the filtered value)"}
   - {name: SCAN_HZ, id: 36, boards: [telehand], min: 100, max: 2500, default: 1000, unit: Hz, doc: "full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries"}
-  - {name: OVERSAMPLE, id: 37, boards: [telehand], min: 1, max: 4, default: 1, doc: "conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 26 us must fit 80 % of the time"}
+  - {name: OVERSAMPLE, id: 37, boards: [telehand], min: 1, max: 4, default: 1, doc: "conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 13 clocks must fit 80 % of ADC_CLOCK_KHZ"}
   - {name: ADC_CLOCK_KHZ, id: 39, boards: [telehand], min: 125, max: 1000, default: 1000, unit: kHz, doc: "ADC clock, one of 125, 250, 500, 1000 (prescaler 128 to 16); a conversion is 13 clocks. 1000 gives the lowest twin latency at about 9 effective bits (the low-pass averages the noise); 250 or less gives the datasheet's full 10-bit accuracy"}
   - {name: SLIDER_PIN, id: 38, boards: [telehand], per_joint: true, min: 0, max: 15, default: [0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13], doc: "analog pin (A0..A15) of slider [index]"}

@@ -883,7 +883,7 @@ PARAMS: dict[int, ParamSpec] = {
     34: ParamSpec("FILTER_CUTOFF_HZ", 34, ('telehand',), False, 0, 500, 40, "Hz", False, 'slider first-order low-pass cutoff; 0 disables'),
     35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband (hysteresis on the filtered value)'),
     36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 1000, "Hz", False, 'full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries'),
-    37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 26 us must fit 80 % of the time'),
+    37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 13 clocks must fit 80 % of ADC_CLOCK_KHZ'),
     39: ParamSpec("ADC_CLOCK_KHZ", 39, ('telehand',), False, 125, 1000, 1000, "kHz", False, "ADC clock, one of 125, 250, 500, 1000 (prescaler 128 to 16); a conversion is 13 clocks. 1000 gives the lowest twin latency at about 9 effective bits (the low-pass averages the noise); 250 or less gives the datasheet's full 10-bit accuracy"),
     38: ParamSpec("SLIDER_PIN", 38, ('telehand',), True, 0, 15, (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13), "", False, 'analog pin (A0..A15) of slider [index]'),
 }
