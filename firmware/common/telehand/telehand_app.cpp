@@ -11,7 +11,7 @@ using proto::FrameView;
 using proto::Port;
 
 App::App(Storage& storage, Queue& host_tx, Queue& twin_tx)
-    : storage_(storage), config_(), scale_hi_(), scale_lo_(), host_tx_(host_tx), twin_tx_(twin_tx) {
+    : storage_(storage), config_(), path_(), host_tx_(host_tx), twin_tx_(twin_tx) {
   config_defaults(config_);
 }
 
@@ -28,8 +28,8 @@ void App::begin(uint32_t entropy) {
   twin_seq_ = 0;
   timing_ = Timing();
   for (size_t i = 0; i < kSliders; ++i) {
-    filters_[i] = SliderFilter();
-    filtered_[i] = 0;
+    path_[i].filter = SliderFilter();
+    path_[i].filtered = 0;
     joint_um_[i] = 0;
   }
   calibration_defaults_ = !config_load(storage_, config_);
@@ -53,7 +53,8 @@ void App::apply_config() {
                        applied_oversample_ != config_.oversample || applied_adc_khz_ != config_.adc_clock_khz ||
                        !same_pins();
   for (size_t i = 0; i < kSliders; ++i) {
-    filters_[i].configure(config_.filter_cutoff_hz, config_.scan_hz, config_.deadband_counts);
+    SliderPath& sp = path_[i];
+    sp.filter.configure(config_.filter_cutoff_hz, config_.scan_hz, config_.deadband_counts);
     const uint16_t lo = config_.raw_min[i];
     const uint16_t hi = config_.raw_max[i];
     const uint16_t span = lo < hi ? static_cast<uint16_t>(hi - lo) : static_cast<uint16_t>(lo - hi);
@@ -62,12 +63,16 @@ void App::apply_config() {
     const uint32_t q16 = (static_cast<uint32_t>(kStrokeUm) * 65536U + span / 2U) / (span == 0U ? 1U : span);
     const uint32_t q8 = (q16 + 128U) >> 8U;
     if (q8 <= 0xFFFFU) {
-      scale_hi_[i] = 0xFFFFU;  // marks the Q8 form, held in scale_lo_
-      scale_lo_[i] = static_cast<uint16_t>(q8);
+      sp.scale_hi = 0xFFFFU;  // marks the Q8 form, held in scale_lo
+      sp.scale_lo = static_cast<uint16_t>(q8);
     } else {
-      scale_hi_[i] = static_cast<uint16_t>(q16 >> 16U);
-      scale_lo_[i] = static_cast<uint16_t>(q16 & 0xFFFFU);
+      sp.scale_hi = static_cast<uint16_t>(q16 >> 16U);
+      sp.scale_lo = static_cast<uint16_t>(q16 & 0xFFFFU);
     }
+    sp.base = lo < hi ? lo : hi;
+    sp.span = span;
+    sp.flip = static_cast<uint8_t>((lo > hi ? 1U : 0U) ^ (config_.invert[i] != 0U ? 1U : 0U));
+    sp.joint = config_.joint_map[i] < kSliders ? config_.joint_map[i] : static_cast<uint8_t>(i);
   }
   if (sampler) {
     applied_scan_hz_ = config_.scan_hz;
@@ -111,33 +116,19 @@ uint16_t App::status() const {
 }
 
 void App::compute_joints() {
-  for (size_t i = 0; i < kSliders; ++i) {
-    const uint16_t lo = config_.raw_min[i];
-    const uint16_t hi = config_.raw_max[i];
-    uint16_t v = filtered_[i];
-    // Distance from the 0 mm end, clamped to the calibrated span (either direction).
-    uint16_t d = 0;
-    if (lo <= hi) {
-      v = v < lo ? lo : (v > hi ? hi : v);
-      d = static_cast<uint16_t>(v - lo);
-    } else {
-      v = v > lo ? lo : (v < hi ? hi : v);
-      d = static_cast<uint16_t>(lo - v);
-    }
+  SliderPath* sp = path_;
+  for (size_t i = 0; i < kSliders; ++i, ++sp) {
+    // Distance from the span's lower end, clamped to the span: 16-bit only.
+    const uint16_t above = sp->filtered > sp->base ? static_cast<uint16_t>(sp->filtered - sp->base) : 0U;
+    const uint16_t d = above < sp->span ? above : sp->span;
     // Spans of 79 counts or more (every real calibration) fit the scale in Q8 and take
     // one 16x16 multiply; narrower ones use the Q16 scale split in two halves.
-    uint32_t um = scale_hi_[i] == 0xFFFFU
-                      ? (static_cast<uint32_t>(d) * scale_lo_[i] + 128U) >> 8U
-                      : static_cast<uint32_t>(d) * scale_hi_[i] +
-                            ((static_cast<uint32_t>(d) * scale_lo_[i] + 32768U) >> 16U);
-    if (um > static_cast<uint32_t>(kStrokeUm)) {
-      um = static_cast<uint32_t>(kStrokeUm);
-    }
-    int16_t joint = static_cast<int16_t>(um);
-    if (config_.invert[i] != 0U) {
-      joint = static_cast<int16_t>(kStrokeUm - joint);
-    }
-    joint_um_[config_.joint_map[i] < kSliders ? config_.joint_map[i] : i] = joint;
+    uint32_t um = sp->scale_hi == 0xFFFFU
+                      ? (static_cast<uint32_t>(d) * sp->scale_lo + 128U) >> 8U
+                      : static_cast<uint32_t>(d) * sp->scale_hi +
+                            ((static_cast<uint32_t>(d) * sp->scale_lo + 32768U) >> 16U);
+    const uint16_t u = um > static_cast<uint32_t>(kStrokeUm) ? static_cast<uint16_t>(kStrokeUm) : static_cast<uint16_t>(um);
+    joint_um_[sp->joint] = static_cast<int16_t>(sp->flip != 0U ? static_cast<uint16_t>(kStrokeUm - u) : u);
   }
 }
 
@@ -145,8 +136,9 @@ void App::on_scan(const Scan& scan) {
   // A SLIDERS frame still waiting (the loop was busy, e.g. decoding a burst of input)
   // goes out now rather than be overwritten: late, never lost.
   poll();
-  for (size_t i = 0; i < kSliders; ++i) {
-    filtered_[i] = filters_[i].update(scan.raw[i]);
+  SliderPath* sp = path_;
+  for (size_t i = 0; i < kSliders; ++i, ++sp) {
+    sp->filtered = sp->filter.update(scan.raw[i]);
   }
   last_scan_us_ = scan.t_us;
   // Phase accumulators: exactly `rate` frames per `scan_hz` scans, on scan boundaries.
@@ -183,7 +175,7 @@ void App::on_scan(const Scan& scan) {
   if (sliders_due) {
     sliders_.mcu_time_us = scan.t_us;
     for (size_t i = 0; i < kSliders; ++i) {
-      sliders_.raw[i] = filtered_[i];
+      sliders_.raw[i] = path_[i].filtered;
       sliders_.joint_um[i] = joint_um_[i];
     }
     sliders_.status = status();

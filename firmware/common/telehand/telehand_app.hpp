@@ -65,7 +65,6 @@ class App {
   void set_rx_lost(proto::Port port, uint32_t n) { rx_lost_[port == proto::Port::HOST ? 0 : 1] = n; }
   // The last calibrated joint values (joint order), for tests.
   const int16_t* joint_um() const { return joint_um_; }
-  const uint16_t* filtered() const { return filtered_; }
 
  private:
   void apply_config();
@@ -82,10 +81,20 @@ class App {
 
   Storage& storage_;
   Config config_;
-  SliderFilter filters_[kSliders];
-  uint16_t scale_hi_[kSliders];  // um per count, Q16 (integer half), from the calibration span
-  uint16_t scale_lo_[kSliders];  // its fractional half
-  uint16_t filtered_[kSliders] = {};
+  // Everything the per-scan loops touch, one compact record per slider, walked with a
+  // pointer: on the AVR a field more than 63 bytes from its pointer costs an address
+  // computation on every access, and this is the hot path.
+  struct SliderPath {
+    SliderFilter filter;
+    uint16_t filtered;   // conditioned counts
+    uint16_t base;       // lower raw end of the calibrated span
+    uint16_t span;
+    uint16_t scale_hi;   // um per count: 0xFFFF = Q8 in scale_lo, else Q16 split hi/lo
+    uint16_t scale_lo;
+    uint8_t flip;        // joint = stroke - distance (endpoints high-to-low XOR inverted)
+    uint8_t joint;       // joint this slider drives
+  };
+  SliderPath path_[kSliders];
   int16_t joint_um_[kSliders] = {};
   uint32_t last_scan_us_ = 0;
   bool sliders_pending_ = false;
