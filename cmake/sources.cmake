@@ -9,6 +9,7 @@ set(TILDE_COMMON_SOURCES
   ${TILDE_ROOT}/firmware/common/sampling/slider_filter.cpp
   ${TILDE_ROOT}/firmware/common/telehand/telehand_config.cpp
   ${TILDE_ROOT}/firmware/common/telehand/telehand_app.cpp
+  ${TILDE_ROOT}/firmware/common/control/pid.cpp
 )
 set(TILDE_TEST_INCLUDE ${TILDE_ROOT}/firmware/test)
 set(TILDE_COMMON_TEST_SOURCES
@@ -20,4 +21,5 @@ set(TILDE_COMMON_TEST_SOURCES
   ${TILDE_ROOT}/firmware/test/test_tx_queue.cpp
   ${TILDE_ROOT}/firmware/test/test_slider_filter.cpp
   ${TILDE_ROOT}/firmware/test/test_telehand.cpp
+  ${TILDE_ROOT}/firmware/test/test_pid.cpp
 )

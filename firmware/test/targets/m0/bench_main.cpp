@@ -8,6 +8,7 @@
 #include "bench.hpp"
 #include "protocol/frame.hpp"
 #include "protocol/messages.gen.hpp"
+#include "control/pid.hpp"
 
 namespace {
 
@@ -95,6 +96,46 @@ void bench_decode() {
   }
 }
 
+// ---- control.m0_pid12_instructions ------------------------------------------
+// One PID step for each of the 12 actuators, with realistic errors and motion and
+// the paper's full PID gains (P 350, I 0.1, D 3.75 in its units, here permille/mm,
+// permille/(mm*s), permille*s/mm/1000), at 500 Hz. Safety is not part of it yet.
+struct PidCtx {
+  tilde::control::Pid pid[kJoints];
+  int16_t target[kJoints];
+  int16_t position[kJoints];
+  int16_t effort[kJoints];
+};
+
+__attribute__((noipa)) void region_pid12(void* p) {
+  PidCtx& c = *static_cast<PidCtx*>(p);
+  for (size_t i = 0; i < kJoints; ++i) {
+    c.effort[i] = c.pid[i].step(c.target[i], c.position[i]);
+  }
+}
+
+void bench_pid() {
+  static PidCtx ctx;
+  for (size_t i = 0; i < kJoints; ++i) {
+    ctx.pid[i].configure(tilde::control::PidGains{350, 100, 3750, 20, 1000}, 500);
+    ctx.pid[i].reset(static_cast<int16_t>(5000 + 100 * static_cast<int>(i)));
+    ctx.target[i] = static_cast<int16_t>(5000 + 137 * static_cast<int>(i));
+    ctx.position[i] = static_cast<int16_t>(5000 + 100 * static_cast<int>(i) + (i % 2U == 0U ? 7 : -9));
+  }
+  tilde_bench::run("control.m0_pid12_instructions", region_pid12, &ctx);
+  for (size_t i = 0; i < kJoints; ++i) {
+    if (ctx.effort[i] < -1000 || ctx.effort[i] > 1000) {
+      tilde_bench::fail("control.m0_pid12_instructions: effort out of range");
+    }
+  }
+  if (ctx.effort[5] <= 0) {
+    tilde_bench::fail("control.m0_pid12_instructions: wrong sign");
+  }
+}
+
 }  // namespace
 
-void tilde_bench_regions() { bench_decode(); }
+void tilde_bench_regions() {
+  bench_decode();
+  bench_pid();
+}
