@@ -15,7 +15,7 @@ B ?= all
 BENCH_GROUPS := protocol telehand
 
 .PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest hil test bench demo clean \
-        $(addprefix bench-,$(BENCH_GROUPS)) firmware
+        $(addprefix bench-,$(BENCH_GROUPS))
 
 setup: .venv/.stamp
 .venv/.stamp: requirements-dev.txt sdk/pyproject.toml

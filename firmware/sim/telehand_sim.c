@@ -222,23 +222,25 @@ static volatile sig_atomic_t g_signal;
 /* ------------------------------------------------------------------------- */
 /* Small helpers                                                              */
 
-static void die(const char* fmt, ...) {
-  va_list ap;
-  va_start(ap, fmt);
+static void vinfo(const char* fmt, va_list ap) {
   fputs("telehand_sim: ", stderr);
   vfprintf(stderr, fmt, ap);
   fputc('\n', stderr);
-  va_end(ap);
-  exit(EXIT_SETUP);
 }
 
 static void info(const char* fmt, ...) {
   va_list ap;
   va_start(ap, fmt);
-  fputs("telehand_sim: ", stderr);
-  vfprintf(stderr, fmt, ap);
-  fputc('\n', stderr);
+  vinfo(fmt, ap);
   va_end(ap);
+}
+
+static void die(const char* fmt, ...) {
+  va_list ap;
+  va_start(ap, fmt);
+  vinfo(fmt, ap);
+  va_end(ap);
+  exit(EXIT_SETUP);
 }
 
 static double wall_now(void) {

@@ -16,13 +16,13 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, TypeVar
+from typing import TypeVar
 
 import serial
 
 from .clock import ClockSync
 from .errors import DeviceTimeoutError, DisconnectedError, NackError
-from .protocol import Message, Packet, StreamDecoder, check_info, encode
+from .protocol import Message, Packet, ParamSpec, StreamDecoder, check_info, encode
 from .protocol import messages as m
 from .transport import DEFAULT_BAUD, open_port
 
@@ -362,7 +362,7 @@ class Device:
         raise DeviceTimeoutError(f"{kind.NAME} matching condition", timeout, 1)
 
 
-def param_spec(param: str | int) -> Any:
+def param_spec(param: str | int) -> ParamSpec:
     """The schema's description of a parameter, by name or id."""
     if isinstance(param, str):
         try:

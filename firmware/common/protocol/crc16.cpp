@@ -15,31 +15,25 @@ constexpr uint16_t table_entry(uint16_t index) {
   return c;
 }
 
-// kByte[i]: byte i shifted through the register. kPair[i]: the same, 8 zero bits
-// later, so two bytes take one step (slicing-by-2). Two arrays, so each index
-// is a plain offset from its own base.
-struct Tables {
-  uint16_t byte[256];
-  uint16_t pair[256];
-  constexpr Tables() : byte(), pair() {
+// kPair[i]: byte i through the register and then 8 zero bits, so two bytes take one
+// step (slicing-by-2). The byte table, kCrc16Table below, serves both forms.
+struct PairTable {
+  uint16_t v[256];
+  constexpr PairTable() : v() {
     for (uint16_t i = 0; i < 256U; ++i) {
-      byte[i] = table_entry(i);
-    }
-    for (uint16_t i = 0; i < 256U; ++i) {
-      pair[i] = static_cast<uint16_t>((byte[i] << 8U) ^ byte[byte[i] >> 8U]);
+      const uint16_t t = table_entry(i);
+      v[i] = static_cast<uint16_t>((t << 8U) ^ table_entry(static_cast<uint16_t>(t >> 8U)));
     }
   }
 };
 
-// In flash on every target (1 KB would be an eighth of the AVR's RAM).
-constexpr Tables kTables TILDE_ROM{};
-constexpr const uint16_t* kByte = kTables.byte;
-constexpr const uint16_t* kPair = kTables.pair;
+// In flash on every target (tables in RAM would cost the AVR a sixth of its 8 KB).
+constexpr PairTable kPairTable TILDE_ROM{};
+constexpr const uint16_t* kPair = kPairTable.v;
 
 }  // namespace
 
-// The byte table again as a plain array with external linkage for crc16_step()
-// (512 bytes of flash; the pair table stays private to the block form).
+// The byte table, with external linkage so crc16_step() can be inlined.
 const uint16_t kCrc16Table[256] TILDE_ROM = {
 #define TILDE_CRC_ROW(i) table_entry(i), table_entry(i + 1), table_entry(i + 2), table_entry(i + 3)
 #define TILDE_CRC_16(i) TILDE_CRC_ROW(i), TILDE_CRC_ROW(i + 4), TILDE_CRC_ROW(i + 8), TILDE_CRC_ROW(i + 12)
@@ -55,10 +49,10 @@ uint16_t crc16_update_table(uint16_t crc, const uint8_t* data, size_t n) {
   for (const uint8_t* pair_end = data + (n & ~static_cast<size_t>(1U)); data != pair_end; data += 2) {
     const unsigned hi = (static_cast<unsigned>(crc) >> 8U) ^ data[0];
     const unsigned lo = (static_cast<unsigned>(crc) & 0xFFU) ^ data[1];
-    crc = static_cast<uint16_t>(rom_u16(&kPair[hi]) ^ rom_u16(&kByte[lo]));
+    crc = static_cast<uint16_t>(rom_u16(&kPair[hi]) ^ rom_u16(&kCrc16Table[lo]));
   }
   if (data != end) {
-    crc = static_cast<uint16_t>((crc << 8U) ^ rom_u16(&kByte[(crc >> 8U) ^ *data]));
+    crc = static_cast<uint16_t>((crc << 8U) ^ rom_u16(&kCrc16Table[(crc >> 8U) ^ *data]));
   }
   return crc;
 }

@@ -167,81 +167,44 @@ DecodeError StreamDecoder::finish(FrameView& out) {
 // encoder below needs no 0xFF case.
 static_assert(kMaxFrame < 254U, "frame encoder assumes frames shorter than one COBS block");
 
-bool FrameWriter::start(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap) {
+namespace {
+
+// One byte into a COBS block being built: data, or the end of a block at a zero.
+inline void cobs_put(uint8_t b, uint8_t*& code_ptr, uint8_t*& o, uint8_t& code) {
+  if (b != 0U) {
+    *o++ = b;
+    ++code;
+  } else {
+    *code_ptr = code;
+    code_ptr = o++;
+    code = 1;
+  }
+}
+
+}  // namespace
+
+size_t encode_raw(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap) {
   if (len > kMaxPayload || cap < kHeaderSize + len + kCrcSize + 2U) {
-    return false;
+    return 0;
   }
   raw[0] = kProtocolVersion;
   raw[1] = id;
   raw[2] = static_cast<uint8_t>(seq & 0xFFU);
   raw[3] = static_cast<uint8_t>(seq >> 8U);
-  p_ = raw;
-  end_ = raw + kHeaderSize + len;
-  out_ = out;
-  code_ptr_ = out;
-  o_ = out + 1;
-  code_ = 1;
-  crc_ = kCrc16Init;
-  done_ = false;
-  return true;
-}
-
-bool FrameWriter::step(size_t n) {
-  if (done_) {
-    return true;
-  }
   // One pass computes the CRC and COBS-encodes: on the AVR, half the cycles of two.
-  // Locals, so the loop runs in registers.
-  const uint8_t* p = p_;
-  const uint8_t* const stop = static_cast<size_t>(end_ - p) > n ? p + n : end_;
-  uint16_t crc = crc_;
-  uint8_t* code_ptr = code_ptr_;
-  uint8_t* o = o_;
-  uint8_t code = code_;
-  while (p != stop) {
-    const uint8_t b = *p++;
-    crc = crc16_step(crc, b);
-    if (b != 0U) {
-      *o++ = b;
-      ++code;
-    } else {
-      *code_ptr = code;
-      code_ptr = o++;
-      code = 1;
-    }
+  uint16_t crc = kCrc16Init;
+  uint8_t* code_ptr = out;
+  uint8_t* o = out + 1;
+  uint8_t code = 1;
+  for (const uint8_t* p = raw; p != raw + kHeaderSize + len; ++p) {
+    crc = crc16_step(crc, *p);
+    cobs_put(*p, code_ptr, o, code);
   }
-  if (p == end_) {
-    // The CRC bytes go through the same COBS step, then the delimiter.
-    const uint8_t tail[2] = {static_cast<uint8_t>(crc & 0xFFU), static_cast<uint8_t>(crc >> 8U)};
-    for (const uint8_t b : tail) {
-      if (b != 0U) {
-        *o++ = b;
-        ++code;
-      } else {
-        *code_ptr = code;
-        code_ptr = o++;
-        code = 1;
-      }
-    }
-    *code_ptr = code;
-    *o++ = 0U;
-    done_ = true;
-  }
-  p_ = p;
-  crc_ = crc;
-  code_ptr_ = code_ptr;
-  o_ = o;
-  code_ = code;
-  return done_;
-}
-
-size_t encode_raw(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap) {
-  FrameWriter w;
-  if (!w.start(raw, id, seq, len, out, cap)) {
-    return 0;
-  }
-  w.step(kMaxFrame);
-  return w.size();
+  cobs_put(static_cast<uint8_t>(crc & 0xFFU), code_ptr, o, code);
+  cobs_put(static_cast<uint8_t>(crc >> 8U), code_ptr, o, code);
+  *code_ptr = code;
+  *o++ = 0U;
+  return static_cast<size_t>(o - out);
 }
 
 size_t encode_frame(uint8_t id, uint16_t seq, const uint8_t* payload, size_t len, uint8_t* out, size_t cap) {

@@ -83,31 +83,9 @@ size_t encode_frame(uint8_t id, uint16_t seq, const uint8_t* payload, size_t len
 // Worst-case size of an encoded frame with the delimiter, for sizing buffers.
 constexpr size_t kMaxWireFrame = kMaxEncoded + 1U;
 
-// Encodes a frame whose payload already sits at raw + kHeaderSize, a slice at a time,
-// so a long frame can be built between more urgent work: start() writes the header,
-// each step() CRCs and COBS-encodes up to n more bytes into out, and the last step
-// adds the CRC and the delimiter. raw and out must outlive the writer's use.
-class FrameWriter {
- public:
-  bool start(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap);
-  // True once the whole frame, delimiter included, is in out.
-  bool step(size_t n);
-  bool done() const { return done_; }
-  size_t size() const { return static_cast<size_t>(o_ - out_); }
-
- private:
-  const uint8_t* p_ = nullptr;
-  const uint8_t* end_ = nullptr;
-  uint8_t* out_ = nullptr;
-  uint8_t* code_ptr_ = nullptr;
-  uint8_t* o_ = nullptr;
-  uint16_t crc_ = 0;
-  uint8_t code_ = 1;
-  bool done_ = true;
-};
-
-// All of a frame at once (FrameWriter in one step): header into raw, then CRC and
-// COBS into out, with the delimiter.
+// Encodes a frame whose payload already sits at raw + kHeaderSize: writes the header
+// into raw, then CRC and COBS in one pass into out, with the delimiter. Returns the
+// bytes written, or 0 if the payload is too long or cap too small.
 size_t encode_raw(uint8_t* raw, uint8_t id, uint16_t seq, size_t len, uint8_t* out, size_t cap);
 
 template <typename M>

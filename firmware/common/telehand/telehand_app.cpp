@@ -63,9 +63,11 @@ void App::apply_config() {
     const uint32_t q16 = (static_cast<uint32_t>(kStrokeUm) * 65536U + span / 2U) / (span == 0U ? 1U : span);
     const uint32_t q8 = (q16 + 128U) >> 8U;
     if (q8 <= 0xFFFFU) {
-      sp.scale_hi = 0xFFFFU;  // marks the Q8 form, held in scale_lo
+      sp.q8 = 1;
+      sp.scale_hi = 0;
       sp.scale_lo = static_cast<uint16_t>(q8);
     } else {
+      sp.q8 = 0;
       sp.scale_hi = static_cast<uint16_t>(q16 >> 16U);
       sp.scale_lo = static_cast<uint16_t>(q16 & 0xFFFFU);
     }
@@ -123,7 +125,7 @@ void App::compute_joints() {
     const uint16_t d = above < sp->span ? above : sp->span;
     // Spans of 79 counts or more (every real calibration) fit the scale in Q8 and take
     // one 16x16 multiply; narrower ones use the Q16 scale split in two halves.
-    uint32_t um = sp->scale_hi == 0xFFFFU
+    uint32_t um = sp->q8 != 0U
                       ? (static_cast<uint32_t>(d) * sp->scale_lo + 128U) >> 8U
                       : static_cast<uint32_t>(d) * sp->scale_hi +
                             ((static_cast<uint32_t>(d) * sp->scale_lo + 32768U) >> 16U);
@@ -140,7 +142,6 @@ void App::on_scan(const Scan& scan) {
   for (size_t i = 0; i < kSliders; ++i, ++sp) {
     sp->filtered = sp->filter.update(scan.raw[i]);
   }
-  last_scan_us_ = scan.t_us;
   // Phase accumulators: exactly `rate` frames per `scan_hz` scans, on scan boundaries.
   bool sliders_due = false;
   bool twin_due = false;

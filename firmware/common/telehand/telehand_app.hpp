@@ -89,14 +89,14 @@ class App {
     uint16_t filtered;   // conditioned counts
     uint16_t base;       // lower raw end of the calibrated span
     uint16_t span;
-    uint16_t scale_hi;   // um per count: 0xFFFF = Q8 in scale_lo, else Q16 split hi/lo
+    uint16_t scale_hi;   // um per count: Q16 split in halves, or Q8 in scale_lo when q8
     uint16_t scale_lo;
+    uint8_t q8;
     uint8_t flip;        // joint = stroke - distance (endpoints high-to-low XOR inverted)
     uint8_t joint;       // joint this slider drives
   };
   SliderPath path_[kSliders];
   int16_t joint_um_[kSliders] = {};
-  uint32_t last_scan_us_ = 0;
   bool sliders_pending_ = false;
   proto::Sliders sliders_;  // the pending frame's content, from its own scan
   uint16_t sliders_phase_ = 0;

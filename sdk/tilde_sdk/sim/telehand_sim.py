@@ -98,31 +98,29 @@ class SimStats:
             raise SimError(f"malformed stats reply: {line!r}") from exc
 
 
+def _find(env_name: str, default: Path, what: str, build: str) -> Path:
+    env = os.environ.get(env_name)
+    path = Path(env) if env else default
+    if not path.is_file():
+        how = f"${env_name}" if env else "the default path"
+        raise FileNotFoundError(f"{what} not found at {path} ({how}). {build} (or set {env_name}).")
+    return path
+
+
 def find_binary() -> Path:
     """The telehand_sim executable ($TILDE_TELEHAND_SIM or the native build)."""
-    env = os.environ.get(ENV_BINARY)
-    path = Path(env) if env else DEFAULT_BINARY
-    if not path.is_file():
-        how = f"${ENV_BINARY}" if env else "the default path"
-        raise FileNotFoundError(
-            f"telehand_sim not found at {path} ({how}). Build it with `make native` "
-            f"(or set {ENV_BINARY} to the binary)."
-        )
-    return path
+    return _find(ENV_BINARY, DEFAULT_BINARY, "telehand_sim", "Build it with `make native`")
 
 
 def find_elf() -> Path:
     """The TeleHand firmware ELF ($TILDE_TELEHAND_ELF or the AVR build)."""
-    env = os.environ.get(ENV_ELF)
-    path = Path(env) if env else DEFAULT_ELF
-    if not path.is_file():
-        how = f"${ENV_ELF}" if env else "the default path"
-        raise FileNotFoundError(
-            f"TeleHand ELF not found at {path} ({how}). Build the AVR tree: "
-            "`cmake -S . -B build/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/avr-gcc.cmake && ninja -C build/avr` "
-            f"(or set {ENV_ELF})."
-        )
-    return path
+    return _find(
+        ENV_ELF,
+        DEFAULT_ELF,
+        "TeleHand ELF",
+        "Build the AVR tree: `cmake -S . -B build/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/avr-gcc.cmake && "
+        "ninja -C build/avr`",
+    )
 
 
 def _port_url(spec: str) -> str:
