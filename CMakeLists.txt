@@ -25,6 +25,11 @@ elseif(TILDE_TARGET STREQUAL "m0")
   add_subdirectory(firmware/test/targets/m0)
 else()
   enable_testing()
+  # The chip models and the SIL tests link tilde_common (defined in firmware/test/native;
+  # CMake resolves target names when it generates, so the order of the two is free).
+  add_subdirectory(firmware/sim/models)
+  # The virtual DeltaHand: host C++ only, so outside the simavr check in firmware/sim.
+  add_subdirectory(firmware/sim/deltahand)
   add_subdirectory(firmware/test/native)
   if(EXISTS ${CMAKE_SOURCE_DIR}/firmware/sim/CMakeLists.txt)
     add_subdirectory(firmware/sim)

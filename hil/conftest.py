@@ -17,7 +17,10 @@ from pathlib import Path
 import pytest
 
 from tilde_sdk.device import Device
+from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand
+
+from .deltahand_rig import DeltaHandRig
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
@@ -66,4 +69,21 @@ def telehand(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[TeleHan
 @pytest.fixture
 def telehand_device(telehand: TeleHandRig) -> Iterator[Device]:
     with Device(telehand.port, timeout=2.0) as dev:
+        yield dev
+
+
+@pytest.fixture
+def deltahand(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[DeltaHandRig]:
+    port = request.config.getoption("--deltahand-port")
+    if port:
+        yield DeltaHandRig(None, port)
+        return
+    with VirtualDeltaHand(mode="lockstep", storage=tmp_path / "flash.bin", seed=1) as sim:
+        yield DeltaHandRig(sim, sim.host)
+
+
+@pytest.fixture
+def deltahand_device(deltahand: DeltaHandRig) -> Iterator[Device]:
+    with Device(deltahand.port, timeout=2.0, handshake=False) as dev:
+        deltahand.call(dev.hello)
         yield dev

@@ -302,14 +302,16 @@ messages:
 # CONFIG parameters. Values travel as i32 in the unit given; limits are enforced on
 # the board and checked by the SDK before sending. per_joint parameters take an index.
 params:
-  - {name: STATE_HZ, id: 1, boards: [deltahand], min: 0, max: 1000, default: 200, unit: Hz, doc: "JOINT_STATE stream rate; 0 stops the stream"}
+  - {name: STATE_HZ, id: 1, boards: [deltahand], min: 0, max: 1000, default: 250, unit: Hz, doc: "JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream"}
+  - {name: CONTROL_HZ, id: 21, boards: [deltahand], min: 20, max: 500, default: 250, unit: Hz, doc: "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers) must fit its period by the bus-time model"}
+  - {name: I2C_KHZ, id: 22, boards: [deltahand], min: 100, max: 400, default: 400, unit: kHz, doc: "I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)"}
   - {name: SLIDERS_HZ, id: 5, boards: [telehand], min: 0, max: 2500, default: 1000, unit: Hz, doc: "SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream"}
   - {name: SLIDERS_TWIN_HZ, id: 6, boards: [telehand], min: 0, max: 2500, default: 500, unit: Hz, doc: "SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ"}
   - {name: TWIN_ENABLE, id: 2, boards: [deltahand, telehand], min: 0, max: 1, default: 0, doc: "TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)"}
   - {name: TWIN_HZ, id: 3, boards: [telehand], min: 10, max: 2500, default: 1000, unit: Hz, doc: "twin forwarding rate, at most SCAN_HZ"}
   - {name: HOST_BAUD, id: 4, boards: [telehand], min: 9600, max: 2000000, default: 1000000, unit: baud, doc: "host link (UART0) baud rate; stored with CONFIG_STORE SAVE and applied at the next reset"}
-  - {name: KP, id: 10, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 400, unit: "permille/mm", doc: "proportional gain (the reference used 400)"}
-  - {name: KI, id: 11, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 0, unit: "permille/(mm*s)", doc: "integral gain"}
+  - {name: KP, id: 10, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 3000, unit: "permille/mm", doc: "proportional gain (tuned on the virtual DeltaHand's plant; the reference used 400)"}
+  - {name: KI, id: 11, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 2000, unit: "permille/(mm*s)", doc: "integral gain"}
   - {name: KD, id: 12, boards: [deltahand], per_joint: true, min: 0, max: 100000, default: 0, unit: "permille*s/mm/1000", doc: "derivative gain (on measurement)"}
   - {name: DEADBAND_UM, id: 13, boards: [deltahand], per_joint: true, min: 0, max: 2000, default: 20, unit: um, doc: "position error below which the output is zero"}
   - {name: MAX_EFFORT, id: 14, boards: [deltahand], per_joint: true, min: 0, max: 1000, default: 1000, unit: permille, doc: "output limit"}
@@ -319,6 +321,11 @@ params:
   - {name: WATCHDOG_MS, id: 18, boards: [deltahand], min: 10, max: 10000, default: 200, unit: ms, doc: "command watchdog time"}
   - {name: WATCHDOG_ACTION, id: 19, boards: [deltahand], min: 0, max: 1, default: 0, doc: "0 = hold position, 1 = stop motors"}
   - {name: STALL_MS, id: 20, boards: [deltahand], min: 10, max: 10000, default: 500, unit: ms, doc: "saturated effort without motion for this long is a stall"}
+  - {name: STALL_EFFORT, id: 23, boards: [deltahand], min: 100, max: 1000, default: 900, unit: permille, doc: "effort (or MAX_EFFORT, if lower) at or above which a joint counts as saturated"}
+  - {name: STALL_MOTION_UM, id: 24, boards: [deltahand], min: 10, max: 5000, default: 200, unit: um, doc: "a saturated joint that moves less than this in STALL_MS is stalled"}
+  - {name: KFF, id: 25, boards: [deltahand], per_joint: true, min: 0, max: 1000, default: 40, unit: "permille/(mm/s)", doc: "feed-forward of the target's velocity (after slew); about 1000 / the actuator's no-load speed in mm/s"}
+  - {name: POS_SCALE, id: 26, boards: [deltahand], per_joint: true, min: 1000, max: 50000, default: 12000, unit: "um/1000 counts", doc: "potentiometer scale; the reference's counts x 0.003 x 0.02 / 5 m is 12000"}
+  - {name: POS_OFFSET_UM, id: 27, boards: [deltahand], per_joint: true, min: -20000, max: 20000, default: 0, unit: um, doc: "position at 0 counts"}
   - {name: CAL_RAW_MIN, id: 30, boards: [telehand], per_joint: true, min: 0, max: 1023, default: 0, unit: counts, doc: "raw value at the slider's 0 mm end"}
   - {name: CAL_RAW_MAX, id: 31, boards: [telehand], per_joint: true, min: 0, max: 1023, default: 1023, unit: counts, doc: "raw value at the slider's 20 mm end"}
   - {name: CAL_INVERT, id: 32, boards: [telehand], per_joint: true, min: 0, max: 1, default: 0, doc: "1 if the slider reads backwards"}

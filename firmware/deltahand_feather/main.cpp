@@ -1,46 +1,120 @@
-// DeltaHand (Adafruit Feather M0) firmware entry point. A placeholder until the
-// DeltaHand issue lands: it proves the board layer builds against the portable
-// protocol core, and answers HELLO with INFO so the SDK can identify the board.
+// DeltaHand (Adafruit Feather M0, Adafruit SAMD core): board wiring only. Everything
+// the board does lives in common/deltahand, common/control and common/drivers and is
+// tested natively, on the emulated Cortex-M0 and in the virtual DeltaHand.
+//   Serial   native USB CDC: the host link (the baud rate is ignored)
+//   Serial1  the hardware UART on pins 0/1: twin link from the TeleHand at kTwinBaud
+//   Wire     I2C at I2C_KHZ (400 kHz): three ADS1015s and three motor FeatherWings
+// The loop moves bytes between the ports and the app, and calls poll(), which makes at
+// most one I2C transaction (about 0.1 ms), so neither port waits long.
 #include <Arduino.h>
 
-#include "protocol/frame.hpp"
+#include "board_map.hpp"
+#include "deltahand/deltahand_app.hpp"
+#include "drivers/adc_bank.hpp"
+#include "drivers/motor_bank.hpp"
+#include "flash_storage.hpp"
+#include "wire_bus.hpp"
+
+namespace tilde {
+namespace feather {
+
+// The storage rows, row-aligned; zero in a fresh image, which reads as no record.
+__attribute__((aligned(kRowBytes), used)) const uint8_t kFlashArea[kFlashBytes] = {};
+const uint8_t* FlashStorage::area() {
+  // The NVM controller rewrites this "const" data: hide it from constant folding.
+  const uint8_t* p = kFlashArea;
+  __asm__ volatile("" : "+r"(p));
+  return p;
+}
+
+}  // namespace feather
+}  // namespace tilde
 
 namespace {
 
-using namespace tilde::proto;
+using namespace tilde;
 
-StreamDecoder g_rx;
-uint16_t g_tx_seq = 0;
+feather::WireBus g_bus;
+feather::FlashStorage g_storage;
+drivers::AdcBank g_adc(g_bus, board::kAdcAddr, board::kAdcMap);
+drivers::MotorBank g_motors(g_bus, board::kMotorAddr, board::kMotorMap);
+deltahand::HostQueue g_host_tx;
+deltahand::TwinQueue g_twin_tx;
 
-void send_info() {
-  Info info{};
-  info.board_kind = static_cast<uint8_t>(BoardKind::DELTAHAND);
-  info.protocol_version = kProtocolVersion;
-  info.schema_hash = kSchemaHash;
-  info.capabilities = 0;
-  info.n_joints = static_cast<uint8_t>(kJoints);
-  uint8_t wire[kMaxWireFrame];
-  const size_t n = encode_message(info, g_tx_seq++, wire, sizeof wire);
-  Serial.write(wire, n);
+deltahand::BoardInfo board_info() {
+  deltahand::BoardInfo info{};
+  info.kind = proto::BoardKind::DELTAHAND;
+  info.persistent = true;
+  info.is_virtual = false;
+  // The SAMD21's 128-bit serial number (datasheet 10.3.3).
+  const uint32_t words[4] = {*reinterpret_cast<const volatile uint32_t*>(0x0080A00CUL),
+                             *reinterpret_cast<const volatile uint32_t*>(0x0080A040UL),
+                             *reinterpret_cast<const volatile uint32_t*>(0x0080A044UL),
+                             *reinterpret_cast<const volatile uint32_t*>(0x0080A048UL)};
+  for (size_t i = 0; i < 16; ++i) {
+    info.uid[i] = static_cast<uint8_t>(words[i / 4U] >> (8U * (i % 4U)));
+  }
+  return info;
 }
+
+deltahand::App g_app(g_storage, g_adc, g_motors, g_host_tx, g_twin_tx, board_info());
+
+template <typename Port, typename Queue>
+void drain(Port& port, Queue& q) {
+  const uint8_t* p = nullptr;
+  size_t n = q.peek(p);
+  if (n == 0U) {
+    return;
+  }
+  const int room = port.availableForWrite();
+  if (room <= 0) {
+    return;
+  }
+  if (n > static_cast<size_t>(room)) {
+    n = static_cast<size_t>(room);
+  }
+  q.consume(port.write(p, n));
+}
+
+template <typename Port>
+size_t read_port(Port& port, uint8_t* buf, size_t cap) {
+  size_t n = 0;
+  while (n < cap && port.available() > 0) {
+    buf[n++] = static_cast<uint8_t>(port.read());
+  }
+  return n;
+}
+
+// micros() is unsigned long on the core (32 bits on the M0); the app counts in uint32_t.
+uint32_t now_us() { return static_cast<uint32_t>(micros()); }
 
 }  // namespace
 
-void setup() { Serial.begin(115200); }
+void setup() {
+  pinMode(board::kPinLed, OUTPUT);
+  Serial.begin(115200);
+  Serial1.begin(proto::kTwinBaud);  // from protocol/tilde.yaml
+  g_bus.begin(400000UL);
+  g_motors.begin(board::kPwmHz);  // all motors coast before anything else happens
+  g_app.begin(now_us());
+}
 
 void loop() {
-  uint8_t buf[64];
-  size_t n = 0;
-  while (n < sizeof buf && Serial.available() > 0) {
-    buf[n++] = static_cast<uint8_t>(Serial.read());
+  if (g_app.take_bus_change()) {
+    Wire.setClock(static_cast<uint32_t>(g_app.config().i2c_khz) * 1000UL);
   }
-  size_t off = 0;
-  while (off < n) {
-    FrameView f;
-    bool got = false;
-    off += g_rx.feed(buf + off, n - off, f, got);
-    if (got && f.id == Hello::kId) {
-      send_info();
-    }
+  uint8_t buf[128];
+  const uint32_t now = now_us();
+  size_t n = read_port(Serial, buf, sizeof buf);
+  if (n > 0U) {
+    g_app.on_host_bytes(buf, n, now);
   }
+  n = read_port(Serial1, buf, sizeof buf);
+  if (n > 0U) {
+    g_app.on_twin_bytes(buf, n, now);
+  }
+  g_app.poll(now_us());
+  drain(Serial, g_host_tx);
+  drain(Serial1, g_twin_tx);
+  digitalWrite(board::kPinLed, g_app.controller().fault_flags() != 0U ? HIGH : LOW);
 }

@@ -31,6 +31,7 @@ class Pid {
   int16_t step(int16_t target_um, int16_t position_um);
 
   int32_t integral_q16() const { return integ_q16_; }
+  int16_t max_effort() const { return max_; }
 
  private:
   int32_t p_q16_ = 0;       // effort per um, Q16

@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x7DB7099CUL;
+constexpr uint32_t kSchemaHash = 0xB41AB464UL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -754,6 +754,8 @@ inline int payload_size(uint8_t id) {
 // CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).
 namespace param {
 constexpr uint16_t kStateHz = 1;
+constexpr uint16_t kControlHz = 21;
+constexpr uint16_t kI2cKhz = 22;
 constexpr uint16_t kSlidersHz = 5;
 constexpr uint16_t kSlidersTwinHz = 6;
 constexpr uint16_t kTwinEnable = 2;
@@ -770,6 +772,11 @@ constexpr uint16_t kSlewUmPerS = 17;
 constexpr uint16_t kWatchdogMs = 18;
 constexpr uint16_t kWatchdogAction = 19;
 constexpr uint16_t kStallMs = 20;
+constexpr uint16_t kStallEffort = 23;
+constexpr uint16_t kStallMotionUm = 24;
+constexpr uint16_t kKff = 25;
+constexpr uint16_t kPosScale = 26;
+constexpr uint16_t kPosOffsetUm = 27;
 constexpr uint16_t kCalRawMin = 30;
 constexpr uint16_t kCalRawMax = 31;
 constexpr uint16_t kCalInvert = 32;
@@ -799,6 +806,12 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
   switch (id) {
     case param::kStateHz:
       out = ParamInfo{param::kStateHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1000)};
+      return true;
+    case param::kControlHz:
+      out = ParamInfo{param::kControlHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(20), INT32_C(500)};
+      return true;
+    case param::kI2cKhz:
+      out = ParamInfo{param::kI2cKhz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(400)};
       return true;
     case param::kSlidersHz:
       out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
@@ -848,6 +861,21 @@ inline bool param_info(uint16_t id, ParamInfo& out) {
     case param::kStallMs:
       out = ParamInfo{param::kStallMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
       return true;
+    case param::kStallEffort:
+      out = ParamInfo{param::kStallEffort, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(1000)};
+      return true;
+    case param::kStallMotionUm:
+      out = ParamInfo{param::kStallMotionUm, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(5000)};
+      return true;
+    case param::kKff:
+      out = ParamInfo{param::kKff, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
+      return true;
+    case param::kPosScale:
+      out = ParamInfo{param::kPosScale, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(1000), INT32_C(50000)};
+      return true;
+    case param::kPosOffsetUm:
+      out = ParamInfo{param::kPosOffsetUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(-20000), INT32_C(20000)};
+      return true;
     case param::kCalRawMin:
       out = ParamInfo{param::kCalRawMin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
       return true;
@@ -888,7 +916,13 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
   switch (id) {
     case param::kStateHz:
       (void)index;
-      return INT32_C(200);
+      return INT32_C(250);
+    case param::kControlHz:
+      (void)index;
+      return INT32_C(250);
+    case param::kI2cKhz:
+      (void)index;
+      return INT32_C(400);
     case param::kSlidersHz:
       (void)index;
       return INT32_C(1000);
@@ -906,10 +940,10 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
       return INT32_C(1000000);
     case param::kKp:
       (void)index;
-      return INT32_C(400);
+      return INT32_C(3000);
     case param::kKi:
       (void)index;
-      return INT32_C(0);
+      return INT32_C(2000);
     case param::kKd:
       (void)index;
       return INT32_C(0);
@@ -937,6 +971,21 @@ inline int32_t param_default(uint16_t id, uint8_t index) {
     case param::kStallMs:
       (void)index;
       return INT32_C(500);
+    case param::kStallEffort:
+      (void)index;
+      return INT32_C(900);
+    case param::kStallMotionUm:
+      (void)index;
+      return INT32_C(200);
+    case param::kKff:
+      (void)index;
+      return INT32_C(40);
+    case param::kPosScale:
+      (void)index;
+      return INT32_C(12000);
+    case param::kPosOffsetUm:
+      (void)index;
+      return INT32_C(0);
     case param::kCalRawMin:
       (void)index;
       return INT32_C(0);

@@ -9,6 +9,7 @@ class FakeSerial {
  public:
   void begin(unsigned long baud) { (void)baud; }
   int available() { return 0; }
+  int availableForWrite() { return 64; }
   int read() { return -1; }
   size_t write(const uint8_t* data, size_t n) {
     (void)data;
@@ -25,3 +26,9 @@ extern FakeSerial Serial;
 extern FakeSerial Serial1;
 unsigned long micros();
 unsigned long millis();
+
+constexpr uint8_t OUTPUT = 1;
+constexpr uint8_t HIGH = 1;
+constexpr uint8_t LOW = 0;
+void pinMode(uint8_t pin, uint8_t mode);
+void digitalWrite(uint8_t pin, uint8_t value);

@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x7DB7099C
+SCHEMA_HASH = 0xB41AB464
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -110,6 +110,8 @@ class ParamId(enum.IntEnum):
     """CONFIG parameter ids."""
 
     STATE_HZ = 1
+    CONTROL_HZ = 21
+    I2C_KHZ = 22
     SLIDERS_HZ = 5
     SLIDERS_TWIN_HZ = 6
     TWIN_ENABLE = 2
@@ -126,6 +128,11 @@ class ParamId(enum.IntEnum):
     WATCHDOG_MS = 18
     WATCHDOG_ACTION = 19
     STALL_MS = 20
+    STALL_EFFORT = 23
+    STALL_MOTION_UM = 24
+    KFF = 25
+    POS_SCALE = 26
+    POS_OFFSET_UM = 27
     CAL_RAW_MIN = 30
     CAL_RAW_MAX = 31
     CAL_INVERT = 32
@@ -859,14 +866,16 @@ MESSAGES: dict[int, type[Message]] = {
 }
 
 PARAMS: dict[int, ParamSpec] = {
-    1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 200, "Hz", False, 'JOINT_STATE stream rate; 0 stops the stream'),
+    1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 250, "Hz", False, 'JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream'),
+    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, 'fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers) must fit its period by the bus-time model'),
+    22: ParamSpec("I2C_KHZ", 22, ('deltahand',), False, 100, 400, 400, "kHz", False, 'I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)'),
     5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream'),
     6: ParamSpec("SLIDERS_TWIN_HZ", 6, ('telehand',), False, 0, 2500, 500, "Hz", False, 'SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ'),
     2: ParamSpec("TWIN_ENABLE", 2, ('deltahand', 'telehand'), False, 0, 1, 0, "", False, 'TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)'),
     3: ParamSpec("TWIN_HZ", 3, ('telehand',), False, 10, 2500, 1000, "Hz", False, 'twin forwarding rate, at most SCAN_HZ'),
     4: ParamSpec("HOST_BAUD", 4, ('telehand',), False, 9600, 2000000, 1000000, "baud", False, 'host link (UART0) baud rate; stored with CONFIG_STORE SAVE and applied at the next reset'),
-    10: ParamSpec("KP", 10, ('deltahand',), True, 0, 100000, 400, "permille/mm", False, 'proportional gain (the reference used 400)'),
-    11: ParamSpec("KI", 11, ('deltahand',), True, 0, 100000, 0, "permille/(mm*s)", False, 'integral gain'),
+    10: ParamSpec("KP", 10, ('deltahand',), True, 0, 100000, 3000, "permille/mm", False, "proportional gain (tuned on the virtual DeltaHand's plant; the reference used 400)"),
+    11: ParamSpec("KI", 11, ('deltahand',), True, 0, 100000, 2000, "permille/(mm*s)", False, 'integral gain'),
     12: ParamSpec("KD", 12, ('deltahand',), True, 0, 100000, 0, "permille*s/mm/1000", False, 'derivative gain (on measurement)'),
     13: ParamSpec("DEADBAND_UM", 13, ('deltahand',), True, 0, 2000, 20, "um", False, 'position error below which the output is zero'),
     14: ParamSpec("MAX_EFFORT", 14, ('deltahand',), True, 0, 1000, 1000, "permille", False, 'output limit'),
@@ -876,6 +885,11 @@ PARAMS: dict[int, ParamSpec] = {
     18: ParamSpec("WATCHDOG_MS", 18, ('deltahand',), False, 10, 10000, 200, "ms", False, 'command watchdog time'),
     19: ParamSpec("WATCHDOG_ACTION", 19, ('deltahand',), False, 0, 1, 0, "", False, '0 = hold position, 1 = stop motors'),
     20: ParamSpec("STALL_MS", 20, ('deltahand',), False, 10, 10000, 500, "ms", False, 'saturated effort without motion for this long is a stall'),
+    23: ParamSpec("STALL_EFFORT", 23, ('deltahand',), False, 100, 1000, 900, "permille", False, 'effort (or MAX_EFFORT, if lower) at or above which a joint counts as saturated'),
+    24: ParamSpec("STALL_MOTION_UM", 24, ('deltahand',), False, 10, 5000, 200, "um", False, 'a saturated joint that moves less than this in STALL_MS is stalled'),
+    25: ParamSpec("KFF", 25, ('deltahand',), True, 0, 1000, 40, "permille/(mm/s)", False, "feed-forward of the target's velocity (after slew); about 1000 / the actuator's no-load speed in mm/s"),
+    26: ParamSpec("POS_SCALE", 26, ('deltahand',), True, 1000, 50000, 12000, "um/1000 counts", False, "potentiometer scale; the reference's counts x 0.003 x 0.02 / 5 m is 12000"),
+    27: ParamSpec("POS_OFFSET_UM", 27, ('deltahand',), True, -20000, 20000, 0, "um", False, 'position at 0 counts'),
     30: ParamSpec("CAL_RAW_MIN", 30, ('telehand',), True, 0, 1023, 0, "counts", False, "raw value at the slider's 0 mm end"),
     31: ParamSpec("CAL_RAW_MAX", 31, ('telehand',), True, 0, 1023, 1023, "counts", False, "raw value at the slider's 20 mm end"),
     32: ParamSpec("CAL_INVERT", 32, ('telehand',), True, 0, 1, 0, "", False, '1 if the slider reads backwards'),

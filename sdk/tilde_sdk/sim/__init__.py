@@ -1,5 +1,8 @@
-"""The virtual TeleHand: the real TeleHand firmware in simavr, driven from Python."""
+"""The virtual boards, driven from Python: the TeleHand (the real TeleHand firmware in
+simavr) and the DeltaHand (the real DeltaHand firmware core on chip and actuator models)."""
 
+from .deltahand_sim import DeltaHandSimStats, VirtualDeltaHand
+from .deltahand_sim import find_binary as find_deltahand_binary
 from .telehand_sim import (
     ADC_CHANNELS,
     SLIDER_PINS,
@@ -17,11 +20,14 @@ __all__ = [
     "ADC_CHANNELS",
     "SLIDER_PINS",
     "SLIDER_TRAVEL_MM",
+    "DeltaHandSimStats",
     "Mode",
     "SimError",
     "SimStats",
+    "VirtualDeltaHand",
     "VirtualTeleHand",
     "find_binary",
+    "find_deltahand_binary",
     "find_elf",
     "slider_mm_to_mv",
 ]

@@ -8,6 +8,7 @@
 #include "bench.hpp"
 #include "protocol/frame.hpp"
 #include "protocol/messages.gen.hpp"
+#include "control/controller.hpp"
 #include "control/pid.hpp"
 
 namespace {
@@ -133,9 +134,87 @@ void bench_pid() {
   }
 }
 
+// ---- deltahand.m0_step_instructions ------------------------------------------
+// One whole control step of the DeltaHand for its 12 joints: readings checked
+// (range, misses), the watchdog, the slew limit, PID (the paper's full gains) plus
+// velocity feed-forward, output limit, the position guard and stall detection, and
+// the MotorCommand handed to the driver interface (a no-op sink here: the register
+// encoding belongs to the driver). POSITION mode at 250 Hz, every joint tracking a
+// moving target, some saturated (their stall windows running).
+class NullMotors : public tilde::control::MotorOutput {
+ public:
+  void write(const tilde::control::MotorCommand& c) override { last = &c; }
+  bool flush_step() override { return false; }
+  bool flush_pending() const override { return false; }
+  const tilde::control::MotorCommand* last = nullptr;
+};
+
+struct StepCtx {
+  tilde::control::Controller ctl;
+  NullMotors motors;
+  int16_t pos[kJoints];
+  uint32_t now;
+};
+
+__attribute__((noipa)) void region_step(void* p) {
+  StepCtx& c = *static_cast<StepCtx*>(p);
+  c.ctl.step(c.pos, 0x0FFF, c.now, c.motors);
+}
+
+void bench_step() {
+  static StepCtx ctx;
+  tilde::control::ControllerConfig cfg{};
+  for (size_t i = 0; i < kJoints; ++i) {
+    cfg.gains[i] = tilde::control::PidGains{350, 100, 3750, 20, 1000};
+    cfg.kff[i] = 36;
+    cfg.min_um[i] = 1000;
+    cfg.max_um[i] = 19000;
+  }
+  cfg.slew_um_per_s = 50000;
+  cfg.rate_hz = 250;
+  cfg.watchdog_ms = 200;
+  cfg.watchdog_stop = false;
+  cfg.stall_ms = 500;
+  cfg.stall_effort = 900;
+  cfg.stall_motion_um = 200;
+  ctx.ctl.configure(cfg);
+  for (size_t i = 0; i < kJoints; ++i) {
+    ctx.pos[i] = static_cast<int16_t>(4000 + 700 * static_cast<int>(i));
+  }
+  ctx.now = 4000;
+  ctx.ctl.step(ctx.pos, 0x0FFF, ctx.now, ctx.motors);  // first reading
+  if (ctx.ctl.set_mode(Mode::POSITION, ctx.now, ctx.motors) != tilde::proto::Error::NONE) {
+    tilde_bench::fail("deltahand.m0_step_instructions: cannot enter POSITION");
+    return;
+  }
+  int16_t t[kJoints];
+  for (size_t i = 0; i < kJoints; ++i) {
+    // Half the joints far from their targets (saturated, slewing), half close.
+    t[i] = static_cast<int16_t>(ctx.pos[i] + (i % 2U == 0U ? 6000 : 150));
+  }
+  for (int k = 0; k < 3; ++k) {  // a few steps in, so slew and stall windows are running
+    ctx.now += 4000;
+    ctx.ctl.set_targets(Port::HOST, t, ctx.now);
+    ctx.ctl.step(ctx.pos, 0x0FFF, ctx.now, ctx.motors);
+    for (size_t i = 0; i < kJoints; ++i) {
+      ctx.pos[i] = static_cast<int16_t>(ctx.pos[i] + 15);
+    }
+  }
+  ctx.now += 4000;
+  ctx.ctl.set_targets(Port::HOST, t, ctx.now);
+  tilde_bench::run("deltahand.m0_step_instructions", region_step, &ctx);
+  const tilde::control::MotorCommand* c = ctx.motors.last;
+  // Joint 0 after four slewed steps: its start plus 4 x 200 um, still driven outward.
+  if (c == nullptr || c->mode != Mode::POSITION || c->effort[0] <= 0 || c->target_um[0] != 4000 + 4 * 200 ||
+      ctx.ctl.fault_flags() != 0U) {
+    tilde_bench::fail("deltahand.m0_step_instructions: unexpected command");
+  }
+}
+
 }  // namespace
 
 void tilde_bench_regions() {
   bench_decode();
   bench_pid();
+  bench_step();
 }

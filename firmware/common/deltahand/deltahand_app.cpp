@@ -1,0 +1,543 @@
+#include "deltahand/deltahand_app.hpp"
+
+#include "version.hpp"
+
+namespace tilde {
+namespace deltahand {
+
+using proto::Error;
+using proto::FrameView;
+using proto::Mode;
+using proto::Port;
+
+App::App(Storage& storage, drivers::AdcBank& adc, control::MotorOutput& motors, HostQueue& host_tx,
+         TwinQueue& twin_tx, BoardInfo info)
+    : storage_(storage),
+      motors_(motors),
+      adc_(adc),
+      host_tx_(host_tx),
+      twin_tx_(twin_tx),
+      info_(info),
+      config_(),
+      controller_() {
+  config_defaults(config_);
+}
+
+void App::begin(uint32_t now_us) {
+  host_rx_ = proto::StreamDecoder();
+  twin_rx_ = proto::StreamDecoder();
+  host_tx_.consume(host_tx_.size());
+  twin_tx_.consume(twin_tx_.size());
+  host_seq_ = 0;
+  config_defaults(config_);
+  calibration_defaults_ = !config_load(storage_, config_);
+  dirty_ = false;
+  bus_changed_ = true;
+  controller_.reset();
+  apply_config();
+  controller_.set_mode(Mode::IDLE, now_us, motors_);
+  boot_twin_ = config_.twin_enable != 0U;
+  ignored_targets_ = 0;
+  next_cycle_us_ = now_us;
+  cycle_us_ = now_us;
+  cycle_running_ = false;
+  prestarted_ = false;
+  prestart_tx_ = 0;
+  have_last_step_ = false;
+  steps_ = 0;
+  transactions_ = 0;
+  state_phase_ = 0;
+  jitter_us_ = 0;
+  overruns_ = 0;
+  loop_hz_ = 0;
+  window_start_us_ = now_us;
+  window_steps_ = 0;
+  busy_us_ = 0;
+  idle_permille_ = 0;
+  last_poll_us_ = now_us;
+  last_poll_busy_ = false;
+}
+
+void App::apply_config() {
+  control::ControllerConfig c;
+  for (uint8_t i = 0; i < kJoints; ++i) {
+    c.gains[i] = control::PidGains{config_.kp[i], config_.ki[i], config_.kd[i], config_.deadband_um[i],
+                                   config_.max_effort[i]};
+    c.kff[i] = config_.kff[i];
+    c.min_um[i] = config_.target_min_um[i];
+    c.max_um[i] = config_.target_max_um[i];
+    scale_q10_[i] = (static_cast<int32_t>(config_.pos_scale[i]) * 1024 + 500) / 1000;
+  }
+  c.slew_um_per_s = config_.slew_um_per_s;
+  c.rate_hz = config_.control_hz;
+  c.watchdog_ms = config_.watchdog_ms;
+  c.watchdog_stop = config_.watchdog_action != 0U;
+  c.stall_ms = config_.stall_ms;
+  c.stall_effort = config_.stall_effort;
+  c.stall_motion_um = config_.stall_motion_um;
+  controller_.configure(c);
+  period_us_ = 1000000UL / config_.control_hz;
+}
+
+bool App::take_bus_change() {
+  const bool c = bus_changed_;
+  bus_changed_ = false;
+  return c;
+}
+
+uint16_t App::status() const {
+  uint16_t s = 0;
+  if (calibration_defaults_) {
+    s = static_cast<uint16_t>(s | proto::status::kCalibrationDefaults);
+  }
+  if (controller_.mode() == Mode::TWIN) {
+    s = static_cast<uint16_t>(s | proto::status::kTwinEnabled);
+  }
+  if (controller_.fault_flags() != 0U) {
+    s = static_cast<uint16_t>(s | proto::status::kFaultLatched);
+  }
+  if (dirty_) {
+    s = static_cast<uint16_t>(s | proto::status::kConfigDirty);
+  }
+  return s;
+}
+
+// ---- the main loop -----------------------------------------------------------------
+
+bool App::poll(uint32_t now_us) {
+  // Busy time: from a poll that did work to the next poll.
+  const uint32_t since = now_us - last_poll_us_;
+  if (last_poll_busy_) {
+    busy_us_ += since;
+  }
+  last_poll_us_ = now_us;
+
+  bool did = false;
+  // Fixed-rate cycles: a cycle starts on its period boundary; one that cannot (the
+  // previous ran long) starts late and the schedule re-anchors instead of bursting.
+  if (!cycle_running_ && static_cast<int32_t>(now_us - next_cycle_us_) >= 0) {
+    const uint32_t late = now_us - next_cycle_us_;
+    cycle_us_ = next_cycle_us_;
+    if (late >= period_us_) {
+      ++overruns_;
+      cycle_us_ = now_us;
+      next_cycle_us_ = now_us;
+    }
+    next_cycle_us_ += period_us_;
+    if (!prestarted_) {
+      adc_.start_cycle(now_us);
+    }
+    prestarted_ = false;
+    cycle_running_ = true;
+  }
+
+  // At most one bus transaction: motor changes first (an estop must not wait behind
+  // reads), then the ADC schedule (before the cycle's start time, only its first starts).
+  if (motors_.flush_pending()) {
+    if (motors_.flush_step()) {
+      ++transactions_;
+      did = true;
+    }
+  } else if (cycle_running_ || (prestarted_ && prestart_tx_ < drivers::kAdcChips)) {
+    if (adc_.step(now_us) == drivers::AdcBank::Step::TRANSACTION) {
+      ++transactions_;
+      if (!cycle_running_) {
+        ++prestart_tx_;
+      }
+      did = true;
+    }
+  }
+
+  if (cycle_running_ && adc_.done()) {
+    cycle_running_ = false;
+    control_step(now_us);
+    adc_.start_cycle(now_us);
+    prestarted_ = true;
+    prestart_tx_ = 0;
+    did = true;
+  }
+
+  if (controller_.fault_flags() != 0U || did) {
+    send_faults(now_us);
+  }
+
+  // One-second windows for the loop rate and the idle share.
+  const uint32_t window = now_us - window_start_us_;
+  if (window >= 1000000UL) {
+    loop_hz_ = static_cast<uint16_t>((static_cast<uint64_t>(window_steps_) * 1000000ULL + window / 2U) / window);
+    const uint32_t busy = busy_us_ > window ? window : busy_us_;
+    idle_permille_ = static_cast<uint16_t>(1000U - static_cast<uint64_t>(busy) * 1000U / window);
+    window_start_us_ = now_us;
+    window_steps_ = 0;
+    busy_us_ = 0;
+  }
+  last_poll_busy_ = did;
+  return did;
+}
+
+void App::control_step(uint32_t now_us) {
+  int16_t pos[kJoints];
+  for (uint8_t i = 0; i < kJoints; ++i) {
+    const int32_t um = config_.pos_offset_um[i] + ((static_cast<int32_t>(adc_.counts(i)) * scale_q10_[i] + 512) >> 10);
+    pos[i] = static_cast<int16_t>(um > 32767 ? 32767 : (um < -32768 ? -32768 : um));
+  }
+  controller_.step(pos, adc_.valid_mask(), now_us, motors_);
+  // A motor board that keeps failing: its joints off, with a fault.
+  const uint16_t failed = motors_.failed_joints();
+  for (uint8_t i = 0; i < kJoints; ++i) {
+    if ((failed & (1U << i)) != 0U && (controller_.disabled() & (1U << i)) == 0U) {
+      controller_.raise(proto::FaultCode::I2C_ERROR, i, 0);
+    }
+  }
+  if (boot_twin_) {
+    boot_twin_ = false;
+    controller_.set_mode(Mode::TWIN, now_us, motors_);
+  }
+  ++steps_;
+  ++window_steps_;
+  if (have_last_step_) {
+    const uint32_t dt = now_us - last_step_us_;
+    const uint32_t dev = dt > period_us_ ? dt - period_us_ : period_us_ - dt;
+    if (dev > jitter_us_) {
+      jitter_us_ = static_cast<uint16_t>(dev > 0xFFFFU ? 0xFFFFU : dev);
+    }
+  }
+  last_step_us_ = now_us;
+  have_last_step_ = true;
+  if (observer_ != nullptr) {
+    observer_->on_control_step(cycle_us_, now_us);
+  }
+  if (config_.state_hz != 0U) {
+    state_phase_ = static_cast<uint16_t>(state_phase_ + config_.state_hz);
+    if (state_phase_ >= config_.control_hz) {
+      state_phase_ = static_cast<uint16_t>(state_phase_ - config_.control_hz);
+      send_state(now_us);
+    }
+  }
+}
+
+void App::send_state(uint32_t now_us) {
+  proto::JointState m;
+  const control::MotorCommand& c = controller_.command();
+  const int16_t* p = controller_.position_um();
+  m.mcu_time_us = now_us;
+  for (uint8_t i = 0; i < kJoints; ++i) {
+    m.position_um[i] = p[i];
+    m.target_um[i] = c.target_um[i];
+    m.effort[i] = c.effort[i];
+  }
+  m.mode = static_cast<uint8_t>(controller_.mode());
+  m.fault_flags = controller_.fault_flags();
+  send_host(m);
+}
+
+void App::send_faults(uint32_t now_us) {
+  control::FaultEvent e;
+  while (controller_.pop_fault(e)) {
+    proto::Fault f;
+    f.mcu_time_us = now_us;
+    f.fault = static_cast<uint8_t>(e.code);
+    f.joint = e.joint;
+    f.detail = e.detail;
+    f.fault_flags = controller_.fault_flags();
+    send_host(f);
+  }
+}
+
+// ---- protocol ----------------------------------------------------------------------
+
+template <typename M>
+void App::send_host(const M& m) {
+  uint8_t wire[proto::kMaxWireFrame];
+  const size_t n = proto::encode_message(m, host_seq_++, wire, sizeof wire);
+  host_tx_.push(wire, n);
+}
+
+void App::feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, Port port, uint32_t now_us) {
+  size_t off = 0;
+  while (off < n) {
+    FrameView f;
+    bool got = false;
+    off += d.feed(data + off, n - off, f, got);
+    if (got) {
+      handle(f, port, now_us);
+    }
+  }
+}
+
+void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(host_rx_, data, n, Port::HOST, now_us); }
+
+void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(twin_rx_, data, n, Port::TWIN, now_us); }
+
+void App::ack(const FrameView& f) {
+  proto::Ack a;
+  a.msg_id = f.id;
+  a.seq = f.seq;
+  send_host(a);
+}
+
+void App::nack(const FrameView& f, Error e, uint16_t detail) {
+  proto::Nack m;
+  m.msg_id = f.id;
+  m.seq = f.seq;
+  m.error = static_cast<uint8_t>(e);
+  m.detail = detail;
+  send_host(m);
+}
+
+namespace {
+
+// Parameters that change what a position or a target means, or the loop's rate:
+// written only while the motors are off, so no commanded target ever leaves its limits.
+bool idle_only(uint16_t id) {
+  return id == proto::param::kTargetMinUm || id == proto::param::kTargetMaxUm || id == proto::param::kPosScale ||
+         id == proto::param::kPosOffsetUm || id == proto::param::kControlHz || id == proto::param::kI2cKhz;
+}
+
+}  // namespace
+
+void App::handle(const FrameView& f, Port port, uint32_t now_us) {
+  if (f.id == proto::SetTargets::kId) {
+    proto::SetTargets t;
+    if (!proto::unpack(f.payload, f.len, t)) {
+      return;  // the decoder already checks the length per id
+    }
+    if (controller_.set_targets(port, t.target_um, now_us)) {
+      if (observer_ != nullptr) {
+        observer_->on_targets(port, f.seq, now_us);
+      }
+    } else {
+      ++ignored_targets_;
+    }
+    return;
+  }
+  // The twin link carries targets only; anything else on it is counted and dropped.
+  if (port != Port::HOST) {
+    return;
+  }
+  switch (f.id) {
+    case proto::Hello::kId: {
+      proto::Info info;
+      info.board_kind = static_cast<uint8_t>(info_.kind);
+      info.fw_major = kFwMajor;
+      info.fw_minor = kFwMinor;
+      info.fw_patch = kFwPatch;
+      info.protocol_version = proto::kProtocolVersion;
+      info.schema_hash = proto::kSchemaHash;
+      for (size_t i = 0; i < sizeof info_.uid; ++i) {
+        info.board_uid[i] = info_.uid[i];
+      }
+      info.capabilities = proto::capability::kJointState | proto::capability::kTwinSink |
+                          (info_.persistent ? proto::capability::kPersistentConfig : 0U) |
+                          (info_.is_virtual ? proto::capability::kVirtual : 0U);
+      info.status = status();
+      info.n_joints = kJoints;
+      send_host(info);
+      break;
+    }
+    case proto::Ping::kId: {
+      proto::Ping p{};
+      if (!proto::unpack(f.payload, f.len, p)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      proto::Pong r;
+      r.token = p.token;
+      r.host_time_us = p.host_time_us;
+      r.mcu_rx_us = now_us;
+      r.mcu_tx_us = now_us;
+      send_host(r);
+      break;
+    }
+    case proto::SetMode::kId: {
+      proto::SetMode m{};
+      if (!proto::unpack(f.payload, f.len, m)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if (!proto::is_valid_mode(m.mode)) {
+        nack(f, Error::BAD_VALUE, m.mode);
+        break;
+      }
+      const Error e = controller_.set_mode(static_cast<Mode>(m.mode), now_us, motors_);
+      if (e != Error::NONE) {
+        nack(f, e, m.mode);
+        break;
+      }
+      boot_twin_ = false;
+      ack(f);
+      break;
+    }
+    case proto::ConfigGet::kId: {
+      proto::ConfigGet g{};
+      if (!proto::unpack(f.payload, f.len, g)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      proto::ConfigValue v;
+      v.param = g.param;
+      v.index = g.index;
+      v.value = 0;
+      const Error e = config_get(config_, g.param, g.index, v.value);
+      if (e != Error::NONE) {
+        nack(f, e, g.param);
+      } else {
+        send_host(v);
+      }
+      break;
+    }
+    case proto::ConfigSet::kId: {
+      proto::ConfigSet s{};
+      if (!proto::unpack(f.payload, f.len, s)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if (idle_only(s.param) && controller_.mode() != Mode::IDLE) {
+        nack(f, Error::BAD_MODE, s.param);
+        break;
+      }
+      uint16_t detail = 0;
+      const uint16_t old_khz = config_.i2c_khz;
+      const Error e = config_set(config_, s.param, s.index, s.value, detail);
+      if (e != Error::NONE) {
+        nack(f, e, detail);
+        break;
+      }
+      dirty_ = true;
+      bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
+      apply_config();
+      if (s.param == proto::param::kTwinEnable) {
+        // Takes effect now as well as at the next boot.
+        const Mode m = controller_.mode();
+        if (config_.twin_enable != 0U && m != Mode::TWIN) {
+          const Error me = controller_.set_mode(Mode::TWIN, now_us, motors_);
+          if (me != Error::NONE) {
+            nack(f, me, s.param);
+            break;
+          }
+        } else if (config_.twin_enable == 0U && m == Mode::TWIN) {
+          controller_.set_mode(Mode::POSITION, now_us, motors_);
+        }
+      }
+      proto::ConfigValue v;
+      v.param = s.param;
+      v.index = s.index;
+      v.value = 0;
+      config_get(config_, s.param, s.index, v.value);
+      send_host(v);
+      break;
+    }
+    case proto::ConfigStore::kId: {
+      proto::ConfigStore s{};
+      if (!proto::unpack(f.payload, f.len, s)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      handle_config_store(f, s.action);
+      break;
+    }
+    case proto::StatsGet::kId: {
+      proto::StatsGet g{};
+      if (!proto::unpack(f.payload, f.len, g)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if (!proto::is_valid_port(g.port)) {
+        nack(f, Error::BAD_VALUE, g.port);
+        break;
+      }
+      send_stats(static_cast<Port>(g.port), now_us);
+      break;
+    }
+    case proto::FaultClear::kId: {
+      proto::FaultClear c{};
+      if (!proto::unpack(f.payload, f.len, c)) {
+        nack(f, Error::BAD_LENGTH, f.id);
+        break;
+      }
+      if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::CALIBRATION_DEFAULTS))) != 0U) {
+        calibration_defaults_ = false;
+      }
+      controller_.clear_faults(c.mask);
+      ack(f);
+      break;
+    }
+    default:
+      nack(f, Error::UNKNOWN_MESSAGE, f.id);
+      break;
+  }
+}
+
+void App::handle_config_store(const FrameView& f, uint8_t action) {
+  if (action != static_cast<uint8_t>(proto::ConfigAction::SAVE) && controller_.mode() != Mode::IDLE) {
+    nack(f, Error::BAD_MODE, action);  // LOAD and DEFAULTS may change limits
+    return;
+  }
+  switch (action) {
+    case static_cast<uint8_t>(proto::ConfigAction::SAVE):
+      if (!config_save(storage_, config_)) {
+        nack(f, Error::STORAGE, 0);
+        return;
+      }
+      calibration_defaults_ = false;
+      dirty_ = false;
+      ack(f);
+      return;
+    case static_cast<uint8_t>(proto::ConfigAction::LOAD): {
+      Config loaded = config_;
+      if (!config_load(storage_, loaded)) {
+        nack(f, Error::STORAGE, 0);
+        return;
+      }
+      const uint16_t old_khz = config_.i2c_khz;
+      config_ = loaded;
+      bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
+      dirty_ = false;
+      apply_config();
+      ack(f);
+      return;
+    }
+    case static_cast<uint8_t>(proto::ConfigAction::DEFAULTS): {
+      const uint16_t old_khz = config_.i2c_khz;
+      config_defaults(config_);
+      bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
+      dirty_ = true;
+      apply_config();
+      ack(f);
+      return;
+    }
+    default:
+      nack(f, Error::BAD_VALUE, action);
+      return;
+  }
+}
+
+void App::send_stats(Port port, uint32_t now_us) {
+  const bool host = port == Port::HOST;
+  const proto::DecodeCounters& c = host ? host_rx_.counters() : twin_rx_.counters();
+  proto::Stats s;
+  s.port = static_cast<uint8_t>(port);
+  s.uptime_us = now_us;
+  s.rx_bytes = c.bytes;
+  s.rx_frames = c.frames;
+  s.rx_lost = rx_lost_[host ? 0 : 1];
+  s.tx_frames = host ? host_tx_.frames() : twin_tx_.frames();
+  s.tx_dropped = host ? host_tx_.dropped() : twin_tx_.dropped();
+  s.err_short = c.err_short;
+  s.err_too_long = c.err_too_long;
+  s.err_cobs = c.err_cobs;
+  s.err_crc = c.err_crc;
+  s.err_version = c.err_version;
+  s.err_unknown_id = c.err_unknown_id;
+  s.err_length = c.err_length;
+  s.loop_hz = loop_hz_;
+  s.loop_jitter_us = jitter_us_;
+  s.loop_overruns = overruns_;
+  s.idle_permille = idle_permille_;
+  s.status = status();
+  jitter_us_ = 0;  // worst since the last report
+  send_host(s);
+}
+
+}  // namespace deltahand
+}  // namespace tilde

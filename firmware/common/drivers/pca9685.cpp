@@ -1,0 +1,178 @@
+#include "drivers/pca9685.hpp"
+
+namespace tilde {
+namespace drivers {
+namespace {
+
+constexpr uint8_t kMode1Sleep = 0x10;
+constexpr uint8_t kMode1Ai = 0x20;
+constexpr uint8_t kMode2Outdrv = 0x04;  // totem-pole outputs
+constexpr uint8_t kFullBit = 0x10;      // bit 4 of LEDn_ON_H / LEDn_OFF_H
+
+// PRE_SCALE = round(25 MHz / (4096 * hz)) - 1, within the chip's 3..255. Called from
+// begin() only (one division at boot, none per cycle).
+uint8_t prescale_for(uint16_t pwm_hz) {
+  if (pwm_hz == 0U) {
+    return 255;
+  }
+  const uint32_t osc = 25000000UL;
+  const uint32_t div = static_cast<uint32_t>(pwm_hz) * 4096U;
+  const uint32_t rounded = (osc + div / 2U) / div;
+  if (rounded < 4U) {
+    return 3;
+  }
+  if (rounded > 256U) {
+    return 255;
+  }
+  return static_cast<uint8_t>(rounded - 1U);
+}
+
+}  // namespace
+
+Pca9685::Pca9685(hal::I2cBus& bus, uint8_t addr) : bus_(bus), addr_(addr) {
+  for (uint8_t ch = 0; ch < kChannels; ++ch) {
+    set_duty(ch, 0);
+  }
+  invalidate();  // nothing is known of the chip until begin() or a flush
+}
+
+void Pca9685::set_duty(uint8_t channel, uint16_t duty) {
+  if (channel >= kChannels) {
+    return;
+  }
+  uint8_t* r = &shadow_[4U * channel];
+  if (duty == 0U) {
+    r[0] = 0;
+    r[1] = 0;
+    r[2] = 0;
+    r[3] = kFullBit;  // full off
+  } else if (duty >= kFull) {
+    r[0] = 0;
+    r[1] = kFullBit;  // full on
+    r[2] = 0;
+    r[3] = 0;
+  } else {
+    r[0] = 0;
+    r[1] = 0;
+    r[2] = static_cast<uint8_t>(duty & 0xFFU);
+    r[3] = static_cast<uint8_t>(duty >> 8);
+  }
+}
+
+void Pca9685::invalidate() {
+  for (uint8_t i = 0; i < sizeof unknown_; ++i) {
+    unknown_[i] = 0xFF;
+  }
+}
+
+hal::I2cStatus Pca9685::begin(uint16_t pwm_hz) {
+  invalidate();  // whatever happens below, the chip's LED registers are not trusted
+  const uint8_t sleep[2] = {kRegMode1, static_cast<uint8_t>(kMode1Sleep | kMode1Ai)};
+  const uint8_t prescale[2] = {kRegPrescale, prescale_for(pwm_hz)};
+  const uint8_t wake[2] = {kRegMode1, kMode1Ai};
+  const uint8_t mode2[2] = {kRegMode2, kMode2Outdrv};
+  const uint8_t* const steps[4] = {sleep, prescale, wake, mode2};
+  for (uint8_t k = 0; k < 4U; ++k) {
+    const hal::I2cStatus st = bus_.write(addr_, steps[k], 2);
+    if (st != hal::I2cStatus::OK) {
+      return st;
+    }
+  }
+  // Every output full off, from LED0_ON_L up, in writes of at most kMaxRun bytes.
+  for (uint8_t ch = 0; ch < kChannels; ++ch) {
+    set_duty(ch, 0);
+  }
+  while (dirty()) {
+    bool sent = false;
+    const hal::I2cStatus st = flush_step(sent);
+    if (st != hal::I2cStatus::OK) {
+      return st;
+    }
+  }
+  return hal::I2cStatus::OK;
+}
+
+bool Pca9685::dirty() const {
+  for (uint8_t i = 0; i < sizeof unknown_; ++i) {
+    if (unknown_[i] != 0U) {
+      return true;
+    }
+  }
+  for (uint8_t i = 0; i < kLedBytes; ++i) {
+    if (shadow_[i] != chip_[i]) {
+      return true;
+    }
+  }
+  return false;
+}
+
+hal::I2cStatus Pca9685::all_off() {
+  const uint8_t msg[2] = {kRegAllLedOffH, 0x10};
+  const hal::I2cStatus st = bus_.write(addr_, msg, sizeof msg);
+  if (st == hal::I2cStatus::OK) {
+    for (uint8_t ch = 0; ch < kChannels; ++ch) {
+      chip_[4U * ch + 3U] = 0x10;  // what the chip now holds in LEDn_OFF_H
+    }
+  }
+  return st;
+}
+
+hal::I2cStatus Pca9685::flush_step(bool& sent) {
+  sent = false;
+  // The lowest dirty byte: unknown on the chip, or different from what it holds.
+  uint8_t first = kLedBytes;
+  for (uint8_t i = 0; i < kLedBytes; ++i) {
+    if ((unknown_[i >> 3] & (1U << (i & 7U))) != 0U || shadow_[i] != chip_[i]) {
+      first = i;
+      break;
+    }
+  }
+  if (first == kLedBytes) {
+    return hal::I2cStatus::OK;
+  }
+  // Extend over dirty bytes, and over gaps of at most kMergeGap clean bytes that are
+  // followed by a dirty one; never beyond kMaxRun data bytes.
+  uint8_t end = static_cast<uint8_t>(first + 1U);  // one past the last byte sent
+  uint8_t i = end;
+  while (i < kLedBytes && i - first < kMaxRun) {
+    const bool d = (unknown_[i >> 3] & (1U << (i & 7U))) != 0U || shadow_[i] != chip_[i];
+    if (d) {
+      ++i;
+      end = i;
+      continue;
+    }
+    // A clean byte: look for the next dirty one within kMergeGap.
+    uint8_t gap = 1;
+    while (gap <= kMergeGap && i + gap < kLedBytes) {
+      const uint8_t k = static_cast<uint8_t>(i + gap);
+      if ((unknown_[k >> 3] & (1U << (k & 7U))) != 0U || shadow_[k] != chip_[k]) {
+        break;
+      }
+      ++gap;
+    }
+    if (gap > kMergeGap || i + gap >= kLedBytes || i + gap + 1 - first > kMaxRun) {
+      break;  // no dirty byte close enough, or it would not fit this write
+    }
+    i = static_cast<uint8_t>(i + gap + 1);
+    end = i;
+  }
+
+  uint8_t buf[1 + kMaxRun];
+  const uint8_t n = static_cast<uint8_t>(end - first);
+  buf[0] = static_cast<uint8_t>(kRegLed0 + first);
+  for (uint8_t k = 0; k < n; ++k) {
+    buf[1U + k] = shadow_[first + k];
+  }
+  sent = true;
+  const hal::I2cStatus st = bus_.write(addr_, buf, static_cast<size_t>(n) + 1U);
+  if (st == hal::I2cStatus::OK) {
+    for (uint8_t k = first; k < end; ++k) {
+      chip_[k] = shadow_[k];
+      unknown_[k >> 3] = static_cast<uint8_t>(unknown_[k >> 3] & ~(1U << (k & 7U)));
+    }
+  }
+  return st;
+}
+
+}  // namespace drivers
+}  // namespace tilde
