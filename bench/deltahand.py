@@ -67,6 +67,8 @@ def bench_rates(seconds: float) -> None:
             rig.call(dev.hello)
             log = sc.StateLog(dev)
             sc.enter_position(rig, dev)
+            sc.hold(rig, dev, sc.tracking_trajectory(0.0), 1.0)  # the approach from rest is not steady state
+            rig.call(dev.stats)  # restarts the jitter figure
             t0, t1 = sc.stream(rig, dev, sc.tracking_trajectory, seconds, dt_us=1000)
             states = [s for s in log.wait_until(t1 - 10_000) if t0 <= s.mcu_time_us <= t1]
             stats = rig.call(dev.stats)
@@ -130,7 +132,7 @@ def _hand_segments(trace: Path) -> dict[int, float]:
             t = int(p[0])
             for pkt in dec.feed(bytes.fromhex(p[2])):
                 end_of[pkt.seq] = t
-        elif len(p) == 4 and p[1] == "targets" and p[2] == "1":
+        elif len(p) == 4 and p[1] == "targets" and p[2] == "twin":
             seq = int(p[3])
             if seq in end_of:
                 seg[seq] = float(int(p[0]) - end_of[seq])

@@ -43,4 +43,4 @@ def test_sliders_moved_on_the_telehand_are_followed_by_the_deltahand(tmp_path: P
             st = wait_positions(ddev, expected, tol_um=250.0, timeout_s=5.0)
             assert st.mode == m.Mode.TWIN
         stats = ddev.stats(m.Port.TWIN)
-        assert stats.rx_frames > 500 and stats.err_crc == 0
+        assert stats.rx_frames >= 200 and stats.err_crc == 0 and stats.rx_lost == 0

@@ -7,6 +7,8 @@
 namespace tilde {
 namespace sim {
 
+static_assert(drivers::kAdcChips == 3, "Board's constructor builds three ADS1015 models");
+
 namespace {
 
 uint64_t mix64(uint64_t z) {
@@ -58,6 +60,8 @@ Board::Board(const BoardOptions& options, Trace& trace)
       bus_(clock_),
       plant_bus_(*this),
       storage_(options.storage_path),
+      ads_{Ads1015Model(source(0)), Ads1015Model(source(1)), Ads1015Model(source(2))},
+      pca_(),
       checker_(&Board::clock_now, this),
       twin_rx_wire_(static_cast<uint32_t>(proto::kTwinBaud)),
       twin_tx_wire_(static_cast<uint32_t>(proto::kTwinBaud)) {
@@ -78,12 +82,6 @@ Board::Board(const BoardOptions& options, Trace& trace)
   for (uint8_t j = 0; j < kJoints; ++j) {
     plants_.emplace_back(o_.plant, mix64(o_.seed * 0x100000001B3ULL + j));
   }
-  // The vectors are sized once: the bus keeps pointers to their elements.
-  ads_.reserve(drivers::kAdcChips);
-  for (uint8_t c = 0; c < drivers::kAdcChips; ++c) {
-    ads_.emplace_back([this, c](uint8_t input, uint64_t t_ns) { return wiper(c, input, t_ns); });
-  }
-  pca_.resize(drivers::kMotorBoards);
   for (uint8_t c = 0; c < drivers::kAdcChips; ++c) {
     bus_.attach(board::kAdcAddr[c], &ads_[c]);
   }
@@ -109,13 +107,17 @@ Board::Board(const BoardOptions& options, Trace& trace)
 
 Board::~Board() = default;
 
+Ads1015Model::Source Board::source(uint8_t chip) {
+  return [this, chip](uint8_t input, uint64_t t_ns) { return wiper(chip, input, t_ns); };
+}
+
 uint64_t Board::clock_now(void* ctx) { return static_cast<Board*>(ctx)->clock_.now_ns(); }
 
 void Board::power_on() {
   advance_plants(clock_.now_ns());
   // The chips power up in their reset state (bus faults are wiring: they stay).
   for (uint8_t c = 0; c < drivers::kAdcChips; ++c) {
-    ads_[c] = Ads1015Model([this, c](uint8_t input, uint64_t t_ns) { return wiper(c, input, t_ns); });
+    ads_[c] = Ads1015Model(source(c));
   }
   for (Pca9685Model& p : pca_) {
     p = Pca9685Model();
@@ -143,9 +145,15 @@ const deltahand::App& Board::app() const { return fw_->app; }
 // ---- plants and chips --------------------------------------------------------------
 
 void Board::advance_plants(uint64_t t_ns) {
+  if (t_ns <= plants_at_ns_) {
+    return;  // every plant is there already (their state is on a 50 us grid)
+  }
+  uint64_t at = UINT64_MAX;
   for (uint8_t j = 0; j < kJoints; ++j) {
     plants_[j].advance_to(t_ns, drive_[j]);
+    at = plants_[j].time_ns() < at ? plants_[j].time_ns() : at;
   }
+  plants_at_ns_ = at;
 }
 
 void Board::sample_drives() {

@@ -147,6 +147,7 @@ class Board final : public deltahand::Observer {
   void advance_plants(uint64_t t_ns);
   void sample_drives();
   double wiper(uint8_t chip, uint8_t input, uint64_t t_ns);
+  Ads1015Model::Source source(uint8_t chip);
   void drain_outputs();
   static uint64_t clock_now(void* ctx);
 
@@ -157,10 +158,12 @@ class Board final : public deltahand::Observer {
   PlantBus plant_bus_;
   FileStorage storage_;
   deltahand::BoardInfo info_{};
-  std::vector<Ads1015Model> ads_;
-  std::vector<Pca9685Model> pca_;
+  // Plain arrays (the bus keeps pointers to them; the models have no virtual destructor).
+  Ads1015Model ads_[drivers::kAdcChips];
+  Pca9685Model pca_[drivers::kMotorBoards];
   std::vector<ActuatorPlant> plants_;
-  double drive_[kJoints] = {};
+  double drive_[kJoints] = {};  // as the PCA models held them after the last transaction
+  uint64_t plants_at_ns_ = 0;   // every plant's state is at or past this time
   int8_t adc_joint_[drivers::kAdcChips][4] = {};
   bool adc_present_[drivers::kAdcChips] = {true, true, true};
   bool motor_present_[drivers::kMotorBoards] = {true, true, true};
