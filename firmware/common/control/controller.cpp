@@ -15,8 +15,6 @@ int32_t clamp32(int64_t v, int32_t lo, int32_t hi) {
   return v < lo ? lo : (v > hi ? hi : static_cast<int32_t>(v));
 }
 
-bool active(Mode m) { return m == Mode::POSITION || m == Mode::TWIN; }
-
 }  // namespace
 
 Controller::Controller() : j_(), cmd_(), pos_(), request_(), events_() { reset(); }
@@ -230,7 +228,7 @@ void Controller::step(const int16_t (&position_um)[kJoints], uint16_t valid, uin
   }
   have_pos_ = true;
 
-  bool run = active(mode_);
+  bool run = active();
   if (run && static_cast<uint32_t>(now_us - last_target_us_) > watchdog_us_) {
     if (!wd_tripped_) {
       wd_tripped_ = true;

@@ -83,6 +83,8 @@ class Controller {
   bool pop_fault(FaultEvent& e);
 
   proto::Mode mode() const { return mode_; }
+  // POSITION or TWIN: the motors are under control (else they are being cut).
+  bool active() const { return mode_ == proto::Mode::POSITION || mode_ == proto::Mode::TWIN; }
   uint16_t fault_flags() const { return faults_; }
   // Joints switched off by a fault (stall, ADC), bit per joint.
   uint16_t disabled() const { return disabled_; }

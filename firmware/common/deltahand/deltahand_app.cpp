@@ -131,14 +131,18 @@ bool App::poll(uint32_t now_us) {
     cycle_running_ = true;
   }
 
-  // At most one bus transaction: motor changes first (an estop must not wait behind
-  // reads), then the ADC schedule (before the cycle's start time, only its first starts).
-  if (motors_.flush_pending()) {
+  // At most one bus transaction. The next cycle's first conversions start before the
+  // motor writes, so they convert while the motor bytes are on the bus and the cycle's
+  // first reads need not wait; otherwise motor changes go first (an estop or a fault
+  // cut never waits behind reads).
+  const bool prestart = !cycle_running_ && prestarted_ && prestart_tx_ < drivers::kAdcChips;
+  const bool cutting = !controller_.active();
+  if (motors_.flush_pending() && (cutting || !prestart)) {
     if (motors_.flush_step()) {
       ++transactions_;
       did = true;
     }
-  } else if (cycle_running_ || (prestarted_ && prestart_tx_ < drivers::kAdcChips)) {
+  } else if (cycle_running_ || prestart) {
     if (adc_.step(now_us) == drivers::AdcBank::Step::TRANSACTION) {
       ++transactions_;
       if (!cycle_running_) {

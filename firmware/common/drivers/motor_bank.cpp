@@ -41,6 +41,15 @@ MotorBank::MotorBank(hal::I2cBus& bus, const uint8_t (&addr)[kMotorBoards], cons
 hal::I2cStatus MotorBank::begin(uint16_t pwm_hz) {
   hal::I2cStatus first = hal::I2cStatus::OK;
   for (uint8_t b = 0; b < kMotorBoards; ++b) {
+    // The direction inputs are levels (a reversal then costs their OFF_H bytes only);
+    // begin() sends them low in that encoding.
+    for (uint8_t j = 0; j < kMotors; ++j) {
+      if (map_[j].board == b && map_[j].port >= 1U && map_[j].port <= 4U) {
+        const PortPins p = pins(map_[j].port);
+        boards_[b].set_level(p.in1, false);
+        boards_[b].set_level(p.in2, false);
+      }
+    }
     const hal::I2cStatus st = boards_[b].begin(pwm_hz);
     if (st != hal::I2cStatus::OK) {
       last_error_[b] = st;

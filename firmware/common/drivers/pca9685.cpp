@@ -31,7 +31,11 @@ uint8_t prescale_for(uint16_t pwm_hz) {
 
 Pca9685::Pca9685(hal::I2cBus& bus, uint8_t addr) : bus_(bus), addr_(addr) {
   for (uint8_t ch = 0; ch < kChannels; ++ch) {
-    set_duty(ch, 0);
+    if ((levels_ & (1U << ch)) != 0U) {
+      set_level(ch, false);
+    } else {
+      set_duty(ch, 0);
+    }
   }
   invalidate();  // nothing is known of the chip until begin() or a flush
 }
@@ -59,6 +63,18 @@ void Pca9685::set_duty(uint8_t channel, uint16_t duty) {
   }
 }
 
+void Pca9685::set_level(uint8_t channel, bool high) {
+  if (channel >= kChannels) {
+    return;
+  }
+  levels_ = static_cast<uint16_t>(levels_ | (1U << channel));
+  uint8_t* r = &shadow_[4U * channel];
+  r[0] = 0;
+  r[1] = kFullBit;
+  r[2] = 0;
+  r[3] = high ? 0U : kFullBit;
+}
+
 void Pca9685::invalidate() {
   for (uint8_t i = 0; i < sizeof unknown_; ++i) {
     unknown_[i] = 0xFF;
@@ -80,7 +96,11 @@ hal::I2cStatus Pca9685::begin(uint16_t pwm_hz) {
   }
   // Every output full off, from LED0_ON_L up, in writes of at most kMaxRun bytes.
   for (uint8_t ch = 0; ch < kChannels; ++ch) {
-    set_duty(ch, 0);
+    if ((levels_ & (1U << ch)) != 0U) {
+      set_level(ch, false);
+    } else {
+      set_duty(ch, 0);
+    }
   }
   while (dirty()) {
     bool sent = false;

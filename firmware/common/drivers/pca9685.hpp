@@ -35,7 +35,10 @@ class Pca9685 {
 
   // duty 0 = full off (OFF_H bit 4), kFull = full on (ON_H bit 4), else ON = 0, OFF = duty.
   void set_duty(uint8_t channel, uint16_t duty);
-  void set_level(uint8_t channel, bool high) { set_duty(channel, high ? kFull : 0U); }
+  // A channel used as a logic level (the TB6612 inputs): ON_H keeps its full-on bit and
+  // OFF_H's full-off bit (which takes precedence) switches it, so a flip is one byte.
+  // begin() sends such a channel low, in this encoding.
+  void set_level(uint8_t channel, bool high);
 
   // Sends one write of changed registers (the lowest run first); sent = false when
   // nothing was dirty. On an error the run stays dirty.
@@ -57,6 +60,7 @@ class Pca9685 {
   uint8_t shadow_[kLedBytes] = {};
   uint8_t chip_[kLedBytes] = {};
   uint8_t unknown_[kLedBytes / 8] = {};  // bit per byte whose chip value is unknown
+  uint16_t levels_ = 0;                   // channels used as levels (set_level)
 };
 
 }  // namespace drivers

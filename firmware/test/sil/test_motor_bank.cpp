@@ -103,7 +103,7 @@ TEST_CASE("motor bank: one motor's changes, byte for byte (joint 2 = wing 0x60, 
   REQUIRE_EQ(rig.bus.log().size(), 2U);
   CHECK_EQ(rig.bus.log()[0].addr, 0x60);
   CHECK(rig.bus.log()[0].written == Bytes({0x29, 0x08}));              // LED8_OFF_H
-  CHECK(rig.bus.log()[1].written == Bytes({0x2F, 0x10, 0x00, 0x00}));  // LED10_ON_H..OFF_H
+  CHECK(rig.bus.log()[1].written == Bytes({0x31, 0x00}));  // LED10_OFF_H: the level flips by one byte
   CHECK_EQ(rig.drive(2), 0.5);
   CHECK_EQ(rig.bank.duty(2), 2048);
   CHECK_EQ(rig.bank.direction(2), 1);
@@ -122,14 +122,16 @@ TEST_CASE("motor bank: one motor's changes, byte for byte (joint 2 = wing 0x60, 
   CHECK(rig.bus.log()[0].written == Bytes({0x28, 0x99, 0x09}));
   CHECK_EQ(rig.drive(2), 2457.0 / 4096.0);
 
-  // Reverse at 500: PWM, IN2 up, IN1 down, one run of 10 bytes (gaps of 1 merged).
+  // Reverse at 500: the PWM's OFF bytes, then IN2 up and IN1 down by their OFF_H bytes
+  // alone, 3 bytes apart each (re-sending 3 costs more than a new write).
   rig.bus.clear_log();
   c.effort[2] = -500;
   rig.bank.write(c);
-  CHECK_EQ(rig.flush_all(), 1);
-  REQUIRE_EQ(rig.bus.log().size(), 1U);
-  CHECK(rig.bus.log()[0].written ==
-        Bytes({0x28, 0x00, 0x08, 0x00, 0x10, 0x00, 0x00, 0x00, 0x00, 0x00, 0x10}));
+  CHECK_EQ(rig.flush_all(), 3);
+  REQUIRE_EQ(rig.bus.log().size(), 3U);
+  CHECK(rig.bus.log()[0].written == Bytes({0x28, 0x00, 0x08}));  // LED8_OFF_L/H: 2048
+  CHECK(rig.bus.log()[1].written == Bytes({0x2D, 0x00}));        // LED9_OFF_H (IN2 high)
+  CHECK(rig.bus.log()[2].written == Bytes({0x31, 0x10}));        // LED10_OFF_H (IN1 low)
   CHECK_EQ(rig.drive(2), -0.5);
   CHECK_EQ(rig.bank.direction(2), -1);
 
@@ -231,9 +233,9 @@ TEST_CASE("motor bank: flushes go round robin over the boards with changes") {
   }
   // Board 0's runs, lowest first.
   CHECK(rig.bus.log()[0].written == Bytes({0x11, 0x08}));
-  CHECK(rig.bus.log()[3].written == Bytes({0x17, 0x10, 0x00, 0x00}));
+  CHECK(rig.bus.log()[3].written == Bytes({0x19, 0x00}));  // LED4_OFF_H
   CHECK(rig.bus.log()[6].written == Bytes({0x29, 0x08}));
-  CHECK(rig.bus.log()[7].written == Bytes({0x2F, 0x10, 0x00, 0x00}));
+  CHECK(rig.bus.log()[7].written == Bytes({0x31, 0x00}));  // LED10_OFF_H
   for (uint8_t j = 0; j < kMotors; ++j) {
     CHECK_EQ(rig.drive(j), expected_drive(c.effort[j]));
   }
@@ -248,11 +250,11 @@ TEST_CASE("motor bank: every motor changing: all 12 bridges driven as commanded"
       c.effort[j] = static_cast<int16_t>(((j + round) % 2 == 0) ? mag : -mag);
     }
     rig.bank.write(c);
-    // Every motor reverses: channels 2..13 of every wing change (bytes 8..55), more
-    // than one 30-byte run per wing.
+    // Every motor reverses: per wing 4 PWM channels (OFF_L/OFF_H) and 8 inputs (OFF_H),
+    // each 3 bytes from the next: at most 12 short writes per wing.
     const int n = rig.flush_all();
     CHECK_GE(n, 6);
-    CHECK_LE(n, 18);
+    CHECK_LE(n, 36);
     for (uint8_t j = 0; j < kMotors; ++j) {
       CHECK_EQ(rig.drive(j), expected_drive(c.effort[j]));
       CHECK_FALSE(rig.brake(j));

@@ -134,10 +134,10 @@ TEST_CASE("pca9685: a changed duty sends only its changed bytes") {
   CHECK_EQ(rig.flush_all(), 1);
   CHECK(rig.bus.log()[2].written == Bytes({0x13, 0x10, 0x00, 0x00}));  // LED3_ON_H = 0x06 + 12 + 1
   CHECK_EQ(rig.model.duty(3), 4096);
-  // And back to full off.
+  // Low as a level: ON_H keeps its full-on bit, OFF_H's full-off bit wins: one byte.
   rig.pca.set_level(3, false);
   CHECK_EQ(rig.flush_all(), 1);
-  CHECK(rig.bus.log()[3].written == Bytes({0x13, 0x00, 0x00, 0x10}));
+  CHECK(rig.bus.log()[3].written == Bytes({0x15, 0x10}));  // LED3_OFF_H
   CHECK_EQ(rig.model.duty(3), 0);
   CHECK(rig.synced());
 }
