@@ -1,6 +1,5 @@
 #include "deltahand/deltahand_app.hpp"
 
-#include "version.hpp"
 
 namespace tilde {
 namespace deltahand {
@@ -15,7 +14,7 @@ App::App(Storage& storage, drivers::AdcBank& adc, control::MotorOutput& motors, 
     : storage_(storage),
       motors_(motors),
       adc_(adc),
-      host_tx_(host_tx),
+      host_(host_tx),
       twin_tx_(twin_tx),
       info_(info),
       config_(),
@@ -26,9 +25,8 @@ App::App(Storage& storage, drivers::AdcBank& adc, control::MotorOutput& motors, 
 void App::begin(uint32_t now_us) {
   host_rx_ = proto::StreamDecoder();
   twin_rx_ = proto::StreamDecoder();
-  host_tx_.consume(host_tx_.size());
+  host_.reset();
   twin_tx_.consume(twin_tx_.size());
-  host_seq_ = 0;
   config_defaults(config_);
   calibration_defaults_ = !config_load(storage_, config_);
   dirty_ = false;
@@ -77,6 +75,12 @@ void App::apply_config() {
   c.stall_motion_um = config_.stall_motion_um;
   controller_.configure(c);
   period_us_ = 1000000UL / config_.control_hz;
+}
+
+uint32_t App::capabilities() const {
+  return proto::capability::kJointState | proto::capability::kTwinSink |
+         (info_.persistent ? proto::capability::kPersistentConfig : 0U) |
+         (info_.is_virtual ? proto::capability::kVirtual : 0U);
 }
 
 bool App::take_bus_change() {
@@ -232,7 +236,7 @@ void App::send_state(uint32_t now_us) {
   }
   m.mode = static_cast<uint8_t>(controller_.mode());
   m.fault_flags = controller_.fault_flags();
-  send_host(m);
+  host_.send(m);
 }
 
 void App::send_faults(uint32_t now_us) {
@@ -244,49 +248,18 @@ void App::send_faults(uint32_t now_us) {
     f.joint = e.joint;
     f.detail = e.detail;
     f.fault_flags = controller_.fault_flags();
-    send_host(f);
+    host_.send(f);
   }
 }
 
 // ---- protocol ----------------------------------------------------------------------
 
-template <typename M>
-void App::send_host(const M& m) {
-  uint8_t wire[proto::kMaxWireFrame];
-  const size_t n = proto::encode_message(m, host_seq_++, wire, sizeof wire);
-  host_tx_.push(wire, n);
+void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
+  feed_frames(host_rx_, data, n, [&](const FrameView& f) { handle(f, Port::HOST, now_us); });
 }
 
-void App::feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, Port port, uint32_t now_us) {
-  size_t off = 0;
-  while (off < n) {
-    FrameView f;
-    bool got = false;
-    off += d.feed(data + off, n - off, f, got);
-    if (got) {
-      handle(f, port, now_us);
-    }
-  }
-}
-
-void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(host_rx_, data, n, Port::HOST, now_us); }
-
-void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(twin_rx_, data, n, Port::TWIN, now_us); }
-
-void App::ack(const FrameView& f) {
-  proto::Ack a;
-  a.msg_id = f.id;
-  a.seq = f.seq;
-  send_host(a);
-}
-
-void App::nack(const FrameView& f, Error e, uint16_t detail) {
-  proto::Nack m;
-  m.msg_id = f.id;
-  m.seq = f.seq;
-  m.error = static_cast<uint8_t>(e);
-  m.detail = detail;
-  send_host(m);
+void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
+  feed_frames(twin_rx_, data, n, [&](const FrameView& f) { handle(f, Port::TWIN, now_us); });
 }
 
 namespace {
@@ -320,91 +293,49 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     return;
   }
   switch (f.id) {
-    case proto::Hello::kId: {
-      proto::Info info;
-      info.board_kind = static_cast<uint8_t>(info_.kind);
-      info.fw_major = kFwMajor;
-      info.fw_minor = kFwMinor;
-      info.fw_patch = kFwPatch;
-      info.protocol_version = proto::kProtocolVersion;
-      info.schema_hash = proto::kSchemaHash;
-      for (size_t i = 0; i < sizeof info_.uid; ++i) {
-        info.board_uid[i] = info_.uid[i];
-      }
-      info.capabilities = proto::capability::kJointState | proto::capability::kTwinSink |
-                          (info_.persistent ? proto::capability::kPersistentConfig : 0U) |
-                          (info_.is_virtual ? proto::capability::kVirtual : 0U);
-      info.status = status();
-      info.n_joints = kJoints;
-      send_host(info);
+    case proto::Hello::kId:
+      host_.info(info_.kind, info_.uid, capabilities(), status());
       break;
-    }
-    case proto::Ping::kId: {
-      proto::Ping p{};
-      if (!proto::unpack(f.payload, f.len, p)) {
-        nack(f, Error::BAD_LENGTH, f.id);
-        break;
-      }
-      proto::Pong r;
-      r.token = p.token;
-      r.host_time_us = p.host_time_us;
-      r.mcu_rx_us = now_us;
-      r.mcu_tx_us = now_us;
-      send_host(r);
+    case proto::Ping::kId:
+      host_.pong(f, now_us);
       break;
-    }
     case proto::SetMode::kId: {
       proto::SetMode m{};
-      if (!proto::unpack(f.payload, f.len, m)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, m)) {
         break;
       }
       if (!proto::is_valid_mode(m.mode)) {
-        nack(f, Error::BAD_VALUE, m.mode);
+        host_.nack(f, Error::BAD_VALUE, m.mode);
         break;
       }
       const Error e = controller_.set_mode(static_cast<Mode>(m.mode), now_us, motors_);
       if (e != Error::NONE) {
-        nack(f, e, m.mode);
+        host_.nack(f, e, m.mode);
         break;
       }
       boot_twin_ = false;
-      ack(f);
+      host_.ack(f);
       break;
     }
-    case proto::ConfigGet::kId: {
-      proto::ConfigGet g{};
-      if (!proto::unpack(f.payload, f.len, g)) {
-        nack(f, Error::BAD_LENGTH, f.id);
-        break;
-      }
-      proto::ConfigValue v;
-      v.param = g.param;
-      v.index = g.index;
-      v.value = 0;
-      const Error e = config_get(config_, g.param, g.index, v.value);
-      if (e != Error::NONE) {
-        nack(f, e, g.param);
-      } else {
-        send_host(v);
-      }
+    case proto::ConfigGet::kId:
+      host_.config_get(f, [this](uint16_t param, uint8_t index, int32_t& value) {
+        return config_get(config_, param, index, value);
+      });
       break;
-    }
     case proto::ConfigSet::kId: {
       proto::ConfigSet s{};
-      if (!proto::unpack(f.payload, f.len, s)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, s)) {
         break;
       }
       if (idle_only(s.param) && controller_.mode() != Mode::IDLE) {
-        nack(f, Error::BAD_MODE, s.param);
+        host_.nack(f, Error::BAD_MODE, s.param);
         break;
       }
       uint16_t detail = 0;
       const uint16_t old_khz = config_.i2c_khz;
       const Error e = config_set(config_, s.param, s.index, s.value, detail);
       if (e != Error::NONE) {
-        nack(f, e, detail);
+        host_.nack(f, e, detail);
         break;
       }
       dirty_ = true;
@@ -416,25 +347,21 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
         if (config_.twin_enable != 0U && m != Mode::TWIN) {
           const Error me = controller_.set_mode(Mode::TWIN, now_us, motors_);
           if (me != Error::NONE) {
-            nack(f, me, s.param);
+            host_.nack(f, me, s.param);
             break;
           }
         } else if (config_.twin_enable == 0U && m == Mode::TWIN) {
           controller_.set_mode(Mode::POSITION, now_us, motors_);
         }
       }
-      proto::ConfigValue v;
-      v.param = s.param;
-      v.index = s.index;
-      v.value = 0;
-      config_get(config_, s.param, s.index, v.value);
-      send_host(v);
+      int32_t value = 0;
+      config_get(config_, s.param, s.index, value);
+      host_.config_value(s.param, s.index, value);
       break;
     }
     case proto::ConfigStore::kId: {
       proto::ConfigStore s{};
-      if (!proto::unpack(f.payload, f.len, s)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, s)) {
         break;
       }
       handle_config_store(f, s.action);
@@ -442,12 +369,11 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     }
     case proto::StatsGet::kId: {
       proto::StatsGet g{};
-      if (!proto::unpack(f.payload, f.len, g)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, g)) {
         break;
       }
       if (!proto::is_valid_port(g.port)) {
-        nack(f, Error::BAD_VALUE, g.port);
+        host_.nack(f, Error::BAD_VALUE, g.port);
         break;
       }
       send_stats(static_cast<Port>(g.port), now_us);
@@ -455,42 +381,41 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     }
     case proto::FaultClear::kId: {
       proto::FaultClear c{};
-      if (!proto::unpack(f.payload, f.len, c)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, c)) {
         break;
       }
       if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::CALIBRATION_DEFAULTS))) != 0U) {
         calibration_defaults_ = false;
       }
       controller_.clear_faults(c.mask);
-      ack(f);
+      host_.ack(f);
       break;
     }
     default:
-      nack(f, Error::UNKNOWN_MESSAGE, f.id);
+      host_.nack(f, Error::UNKNOWN_MESSAGE, f.id);
       break;
   }
 }
 
 void App::handle_config_store(const FrameView& f, uint8_t action) {
   if (action != static_cast<uint8_t>(proto::ConfigAction::SAVE) && controller_.mode() != Mode::IDLE) {
-    nack(f, Error::BAD_MODE, action);  // LOAD and DEFAULTS may change limits
+    host_.nack(f, Error::BAD_MODE, action);  // LOAD and DEFAULTS may change limits
     return;
   }
   switch (action) {
     case static_cast<uint8_t>(proto::ConfigAction::SAVE):
       if (!config_save(storage_, config_)) {
-        nack(f, Error::STORAGE, 0);
+        host_.nack(f, Error::STORAGE, 0);
         return;
       }
       calibration_defaults_ = false;
       dirty_ = false;
-      ack(f);
+      host_.ack(f);
       return;
     case static_cast<uint8_t>(proto::ConfigAction::LOAD): {
       Config loaded = config_;
       if (!config_load(storage_, loaded)) {
-        nack(f, Error::STORAGE, 0);
+        host_.nack(f, Error::STORAGE, 0);
         return;
       }
       const uint16_t old_khz = config_.i2c_khz;
@@ -498,7 +423,7 @@ void App::handle_config_store(const FrameView& f, uint8_t action) {
       bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
       dirty_ = false;
       apply_config();
-      ack(f);
+      host_.ack(f);
       return;
     }
     case static_cast<uint8_t>(proto::ConfigAction::DEFAULTS): {
@@ -507,11 +432,11 @@ void App::handle_config_store(const FrameView& f, uint8_t action) {
       bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
       dirty_ = true;
       apply_config();
-      ack(f);
+      host_.ack(f);
       return;
     }
     default:
-      nack(f, Error::BAD_VALUE, action);
+      host_.nack(f, Error::BAD_VALUE, action);
       return;
   }
 }
@@ -520,27 +445,16 @@ void App::send_stats(Port port, uint32_t now_us) {
   const bool host = port == Port::HOST;
   const proto::DecodeCounters& c = host ? host_rx_.counters() : twin_rx_.counters();
   proto::Stats s;
-  s.port = static_cast<uint8_t>(port);
-  s.uptime_us = now_us;
-  s.rx_bytes = c.bytes;
-  s.rx_frames = c.frames;
-  s.rx_lost = rx_lost_[host ? 0 : 1];
-  s.tx_frames = host ? host_tx_.frames() : twin_tx_.frames();
-  s.tx_dropped = host ? host_tx_.dropped() : twin_tx_.dropped();
-  s.err_short = c.err_short;
-  s.err_too_long = c.err_too_long;
-  s.err_cobs = c.err_cobs;
-  s.err_crc = c.err_crc;
-  s.err_version = c.err_version;
-  s.err_unknown_id = c.err_unknown_id;
-  s.err_length = c.err_length;
+  // Counted before this STATS frame is queued.
+  fill_link_stats(s, port, now_us, c, rx_lost_[host ? 0 : 1], host ? host_.queue().frames() : twin_tx_.frames(),
+                  host ? host_.queue().dropped() : twin_tx_.dropped());
   s.loop_hz = loop_hz_;
   s.loop_jitter_us = jitter_us_;
   s.loop_overruns = overruns_;
   s.idle_permille = idle_permille_;
   s.status = status();
   jitter_us_ = 0;  // worst since the last report
-  send_host(s);
+  host_.send(s);
 }
 
 }  // namespace deltahand

@@ -15,6 +15,7 @@
 #include "control/motor_output.hpp"
 #include "deltahand/deltahand_config.hpp"
 #include "drivers/adc_bank.hpp"
+#include "link/host_link.hpp"
 #include "link/tx_queue.hpp"
 #include "protocol/frame.hpp"
 #include "storage/storage.hpp"
@@ -69,6 +70,8 @@ class App {
   const Config& config() const { return config_; }
   const control::Controller& controller() const { return controller_; }
   uint16_t status() const;
+  // INFO's capability bits.
+  uint32_t capabilities() const;
   // True once after I2C_KHZ changed (and after begin()): the board sets its bus clock.
   bool take_bus_change();
   uint32_t control_steps() const { return steps_; }
@@ -86,16 +89,11 @@ class App {
   void handle(const proto::FrameView& f, proto::Port port, uint32_t now_us);
   void handle_config_store(const proto::FrameView& f, uint8_t action);
   void send_stats(proto::Port port, uint32_t now_us);
-  void ack(const proto::FrameView& f);
-  void nack(const proto::FrameView& f, proto::Error e, uint16_t detail);
-  template <typename M>
-  void send_host(const M& m);
-  void feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, proto::Port port, uint32_t now_us);
 
   Storage& storage_;
   control::MotorOutput& motors_;
   drivers::AdcBank& adc_;
-  HostQueue& host_tx_;
+  HostLink<HostQueue> host_;
   TwinQueue& twin_tx_;
   BoardInfo info_;
   Config config_;
@@ -104,7 +102,6 @@ class App {
   proto::StreamDecoder host_rx_;
   proto::StreamDecoder twin_rx_;
   uint32_t rx_lost_[2] = {0, 0};
-  uint16_t host_seq_ = 0;
   bool calibration_defaults_ = false;
   bool dirty_ = false;
   bool bus_changed_ = true;

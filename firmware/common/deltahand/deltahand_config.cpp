@@ -1,6 +1,7 @@
 #include "deltahand/deltahand_config.hpp"
 
 #include "drivers/bus_time.hpp"
+#include "protocol/param_check.hpp"
 #include "protocol/wire.hpp"
 #include "storage/record.hpp"
 
@@ -64,12 +65,9 @@ bool fits(uint16_t control_hz, uint16_t i2c_khz) {
 }  // namespace
 
 Error config_get(const Config& c, uint16_t id, uint8_t index, int32_t& value) {
-  proto::ParamInfo info;
-  if (!proto::param_info(id, info) || (info.boards & proto::kBoardDeltaHand) == 0U) {
-    return Error::UNKNOWN_PARAM;
-  }
-  if (info.per_joint ? index >= kJoints : index != 0U) {
-    return Error::BAD_INDEX;
+  const Error e = proto::param_check_read(id, index, proto::kBoardDeltaHand);
+  if (e != Error::NONE) {
+    return e;
   }
   switch (id) {
     case param::kKp: value = c.kp[index]; break;
@@ -98,20 +96,9 @@ Error config_get(const Config& c, uint16_t id, uint8_t index, int32_t& value) {
 }
 
 Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t& detail) {
-  detail = id;
-  proto::ParamInfo info;
-  if (!proto::param_info(id, info) || (info.boards & proto::kBoardDeltaHand) == 0U) {
-    return Error::UNKNOWN_PARAM;
-  }
-  if (info.per_joint ? index >= kJoints : index != 0U) {
-    detail = index;
-    return Error::BAD_INDEX;
-  }
-  if (info.read_only) {
-    return Error::READ_ONLY;
-  }
-  if (value < info.min || value > info.max) {
-    return Error::OUT_OF_RANGE;
+  const Error e = proto::param_check_write(id, index, value, proto::kBoardDeltaHand, detail);
+  if (e != Error::NONE) {
+    return e;
   }
   const uint16_t v16 = static_cast<uint16_t>(value);
   const int16_t s16 = static_cast<int16_t>(value);

@@ -1,7 +1,6 @@
 #include "telehand/telehand_app.hpp"
 
 #include "storage/record.hpp"
-#include "version.hpp"
 
 namespace tilde {
 namespace telehand {
@@ -11,7 +10,7 @@ using proto::FrameView;
 using proto::Port;
 
 App::App(Storage& storage, Queue& host_tx, Queue& twin_tx)
-    : storage_(storage), config_(), path_(), host_tx_(host_tx), twin_tx_(twin_tx) {
+    : storage_(storage), config_(), path_(), host_(host_tx), twin_tx_(twin_tx) {
   config_defaults(config_);
 }
 
@@ -19,12 +18,11 @@ void App::begin(uint32_t entropy) {
   // Boot: every piece of runtime state starts afresh (begin() may run again).
   host_rx_ = proto::StreamDecoder();
   twin_rx_ = proto::StreamDecoder();
-  host_tx_.consume(host_tx_.size());
+  host_.reset();
   twin_tx_.consume(twin_tx_.size());
   sliders_phase_ = 0;
   twin_phase_ = 0;
   sliders_pending_ = false;
-  host_seq_ = 0;
   twin_seq_ = 0;
   timing_ = Timing();
   for (size_t i = 0; i < kSliders; ++i) {
@@ -189,47 +187,16 @@ bool App::poll() {
     return false;
   }
   sliders_pending_ = false;
-  send_host(sliders_);
+  host_.send(sliders_);
   return true;
 }
 
-template <typename M>
-void App::send_host(const M& m) {
-  uint8_t wire[proto::kMaxWireFrame];
-  const size_t n = proto::encode_message(m, host_seq_++, wire, sizeof wire);
-  host_tx_.push(wire, n);
+void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
+  feed_frames(host_rx_, data, n, [&](const FrameView& f) { handle(f, Port::HOST, now_us); });
 }
 
-void App::feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, Port port, uint32_t now_us) {
-  size_t off = 0;
-  while (off < n) {
-    FrameView f;
-    bool got = false;
-    off += d.feed(data + off, n - off, f, got);
-    if (got) {
-      handle(f, port, now_us);
-    }
-  }
-}
-
-void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(host_rx_, data, n, Port::HOST, now_us); }
-
-void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) { feed(twin_rx_, data, n, Port::TWIN, now_us); }
-
-void App::ack(const FrameView& f) {
-  proto::Ack a;
-  a.msg_id = f.id;
-  a.seq = f.seq;
-  send_host(a);
-}
-
-void App::nack(const FrameView& f, Error e, uint16_t detail) {
-  proto::Nack m;
-  m.msg_id = f.id;
-  m.seq = f.seq;
-  m.error = static_cast<uint8_t>(e);
-  m.detail = detail;
-  send_host(m);
+void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
+  feed_frames(twin_rx_, data, n, [&](const FrameView& f) { handle(f, Port::TWIN, now_us); });
 }
 
 void App::handle(const FrameView& f, Port port, uint32_t now_us) {
@@ -238,82 +205,40 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     return;
   }
   switch (f.id) {
-    case proto::Hello::kId: {
-      proto::Info info;
-      info.board_kind = static_cast<uint8_t>(proto::BoardKind::TELEHAND);
-      info.fw_major = kFwMajor;
-      info.fw_minor = kFwMinor;
-      info.fw_patch = kFwPatch;
-      info.protocol_version = proto::kProtocolVersion;
-      info.schema_hash = proto::kSchemaHash;
-      for (size_t i = 0; i < sizeof uid_; ++i) {
-        info.board_uid[i] = uid_[i];
-      }
-      info.capabilities = proto::capability::kSliders | proto::capability::kTwinSource |
-                          proto::capability::kPersistentConfig;
-      info.status = status();
-      info.n_joints = static_cast<uint8_t>(kSliders);
-      send_host(info);
+    case proto::Hello::kId:
+      host_.info(proto::BoardKind::TELEHAND, uid_,
+                 proto::capability::kSliders | proto::capability::kTwinSource | proto::capability::kPersistentConfig,
+                 status());
       break;
-    }
-    case proto::Ping::kId: {
-      proto::Ping p{};
-      if (!proto::unpack(f.payload, f.len, p)) {
-        nack(f, Error::BAD_LENGTH, f.id);
-        break;
-      }
-      proto::Pong r;
-      r.token = p.token;
-      r.host_time_us = p.host_time_us;
-      r.mcu_rx_us = now_us;
-      r.mcu_tx_us = now_us;
-      send_host(r);
+    case proto::Ping::kId:
+      host_.pong(f, now_us);
       break;
-    }
-    case proto::ConfigGet::kId: {
-      proto::ConfigGet g{};
-      if (!proto::unpack(f.payload, f.len, g)) {
-        nack(f, Error::BAD_LENGTH, f.id);
-        break;
-      }
-      proto::ConfigValue v;
-      v.param = g.param;
-      v.index = g.index;
-      v.value = 0;
-      const Error e = config_get(config_, g.param, g.index, v.value);
-      if (e != Error::NONE) {
-        nack(f, e, g.param);
-      } else {
-        send_host(v);
-      }
+    case proto::ConfigGet::kId:
+      host_.config_get(f, [this](uint16_t param, uint8_t index, int32_t& value) {
+        return config_get(config_, param, index, value);
+      });
       break;
-    }
     case proto::ConfigSet::kId: {
       proto::ConfigSet s{};
-      if (!proto::unpack(f.payload, f.len, s)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, s)) {
         break;
       }
       uint16_t detail = 0;
       const Error e = config_set(config_, s.param, s.index, s.value, detail);
       if (e != Error::NONE) {
-        nack(f, e, detail);
+        host_.nack(f, e, detail);
         break;
       }
       dirty_ = true;
       apply_config();
-      proto::ConfigValue v;
-      v.param = s.param;
-      v.index = s.index;
-      v.value = 0;
-      config_get(config_, s.param, s.index, v.value);
-      send_host(v);
+      int32_t value = 0;
+      config_get(config_, s.param, s.index, value);
+      host_.config_value(s.param, s.index, value);
       break;
     }
     case proto::ConfigStore::kId: {
       proto::ConfigStore s{};
-      if (!proto::unpack(f.payload, f.len, s)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, s)) {
         break;
       }
       handle_config_store(f, s.action);
@@ -321,8 +246,7 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     }
     case proto::SetMode::kId: {
       proto::SetMode m{};
-      if (!proto::unpack(f.payload, f.len, m)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, m)) {
         break;
       }
       if (m.mode == static_cast<uint8_t>(proto::Mode::TWIN)) {
@@ -331,21 +255,20 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
                  m.mode == static_cast<uint8_t>(proto::Mode::ESTOP)) {
         config_.twin_enable = 0;
       } else {
-        nack(f, proto::is_valid_mode(m.mode) ? Error::BAD_MODE : Error::BAD_VALUE, m.mode);
+        host_.nack(f, proto::is_valid_mode(m.mode) ? Error::BAD_MODE : Error::BAD_VALUE, m.mode);
         break;
       }
       dirty_ = true;
-      ack(f);
+      host_.ack(f);
       break;
     }
     case proto::StatsGet::kId: {
       proto::StatsGet g{};
-      if (!proto::unpack(f.payload, f.len, g)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, g)) {
         break;
       }
       if (g.port > static_cast<uint8_t>(Port::TWIN)) {
-        nack(f, Error::BAD_VALUE, g.port);
+        host_.nack(f, Error::BAD_VALUE, g.port);
       } else {
         send_stats(static_cast<Port>(g.port), now_us);
       }
@@ -353,18 +276,17 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     }
     case proto::FaultClear::kId: {
       proto::FaultClear c{};
-      if (!proto::unpack(f.payload, f.len, c)) {
-        nack(f, Error::BAD_LENGTH, f.id);
+      if (!host_.take(f, c)) {
         break;
       }
       if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::CALIBRATION_DEFAULTS))) != 0U) {
         calibration_defaults_ = false;
       }
-      ack(f);
+      host_.ack(f);
       break;
     }
     default:
-      nack(f, Error::UNKNOWN_MESSAGE, f.id);
+      host_.nack(f, Error::UNKNOWN_MESSAGE, f.id);
       break;
   }
 }
@@ -373,38 +295,38 @@ void App::handle_config_store(const FrameView& f, uint8_t action) {
   switch (action) {
     case static_cast<uint8_t>(proto::ConfigAction::SAVE):
       if (!joint_map_valid(config_)) {
-        nack(f, Error::BAD_VALUE, proto::param::kCalJointMap);
+        host_.nack(f, Error::BAD_VALUE, proto::param::kCalJointMap);
         return;
       }
       if (!config_save(storage_, config_)) {
-        nack(f, Error::STORAGE, 0);
+        host_.nack(f, Error::STORAGE, 0);
         return;
       }
       calibration_defaults_ = false;
       dirty_ = false;
-      ack(f);
+      host_.ack(f);
       return;
     case static_cast<uint8_t>(proto::ConfigAction::LOAD): {
       Config loaded;
       if (!config_load(storage_, loaded)) {
-        nack(f, Error::STORAGE, 0);
+        host_.nack(f, Error::STORAGE, 0);
         return;
       }
       config_ = loaded;
       calibration_defaults_ = false;
       dirty_ = false;
       apply_config();
-      ack(f);
+      host_.ack(f);
       return;
     }
     case static_cast<uint8_t>(proto::ConfigAction::DEFAULTS):
       config_defaults(config_);
       dirty_ = true;
       apply_config();
-      ack(f);
+      host_.ack(f);
       return;
     default:
-      nack(f, Error::BAD_VALUE, action);
+      host_.nack(f, Error::BAD_VALUE, action);
       return;
   }
 }
@@ -413,27 +335,15 @@ void App::send_stats(Port port, uint32_t now_us) {
   const bool host = port == Port::HOST;
   const proto::DecodeCounters& c = host ? host_rx_.counters() : twin_rx_.counters();
   proto::Stats s;
-  s.port = static_cast<uint8_t>(port);
-  s.uptime_us = now_us;
-  s.rx_bytes = c.bytes;
-  s.rx_frames = c.frames;
-  s.rx_lost = rx_lost_[host ? 0 : 1];
   // Counted before this STATS frame is queued.
-  s.tx_frames = host ? host_tx_.frames() : twin_tx_.frames();
-  s.tx_dropped = host ? host_tx_.dropped() : twin_tx_.dropped();
-  s.err_short = c.err_short;
-  s.err_too_long = c.err_too_long;
-  s.err_cobs = c.err_cobs;
-  s.err_crc = c.err_crc;
-  s.err_version = c.err_version;
-  s.err_unknown_id = c.err_unknown_id;
-  s.err_length = c.err_length;
+  fill_link_stats(s, port, now_us, c, rx_lost_[host ? 0 : 1], host ? host_.queue().frames() : twin_tx_.frames(),
+                  host ? host_.queue().dropped() : twin_tx_.dropped());
   s.loop_hz = timing_.loop_hz;
   s.loop_jitter_us = timing_.jitter_us;
   s.loop_overruns = timing_.overruns;
   s.idle_permille = timing_.idle_permille;
   s.status = status();
-  send_host(s);
+  host_.send(s);
 }
 
 }  // namespace telehand

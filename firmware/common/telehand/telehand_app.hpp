@@ -7,6 +7,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "link/host_link.hpp"
 #include "link/tx_queue.hpp"
 #include "protocol/frame.hpp"
 #include "sampling/slider_filter.hpp"
@@ -56,7 +57,7 @@ class App {
   // True once after a change the sampler must apply (rate, oversampling, pins).
   bool take_sampler_change();
 
-  Queue& host_tx() { return host_tx_; }
+  Queue& host_tx() { return host_.queue(); }
   Queue& twin_tx() { return twin_tx_; }
   const Config& config() const { return config_; }
   uint16_t status() const;
@@ -73,11 +74,6 @@ class App {
   void handle(const proto::FrameView& f, proto::Port port, uint32_t now_us);
   void handle_config_store(const proto::FrameView& f, uint8_t action);
   void send_stats(proto::Port port, uint32_t now_us);
-  void ack(const proto::FrameView& f);
-  void nack(const proto::FrameView& f, proto::Error e, uint16_t detail);
-  template <typename M>
-  void send_host(const M& m);
-  void feed(proto::StreamDecoder& d, const uint8_t* data, size_t n, proto::Port port, uint32_t now_us);
 
   Storage& storage_;
   Config config_;
@@ -101,7 +97,6 @@ class App {
   proto::Sliders sliders_;  // the pending frame's content, from its own scan
   uint16_t sliders_phase_ = 0;
   uint16_t twin_phase_ = 0;
-  uint16_t host_seq_ = 0;
   uint16_t twin_seq_ = 0;
   bool calibration_defaults_ = false;
   bool dirty_ = false;
@@ -117,7 +112,7 @@ class App {
   uint32_t rx_lost_[2] = {0, 0};
   proto::StreamDecoder host_rx_;
   proto::StreamDecoder twin_rx_;
-  Queue& host_tx_;
+  HostLink<Queue> host_;
   Queue& twin_tx_;
 };
 

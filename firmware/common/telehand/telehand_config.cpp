@@ -1,5 +1,6 @@
 #include "telehand/telehand_config.hpp"
 
+#include "protocol/param_check.hpp"
 #include "protocol/wire.hpp"
 #include "storage/record.hpp"
 
@@ -41,12 +42,9 @@ bool joint_map_valid(const Config& c) {
 }
 
 Error config_get(const Config& c, uint16_t id, uint8_t index, int32_t& value) {
-  proto::ParamInfo info;
-  if (!proto::param_info(id, info) || (info.boards & proto::kBoardTeleHand) == 0U) {
-    return Error::UNKNOWN_PARAM;
-  }
-  if (info.per_joint ? index >= kSliders : index != 0U) {
-    return Error::BAD_INDEX;
+  const Error e = proto::param_check_read(id, index, proto::kBoardTeleHand);
+  if (e != Error::NONE) {
+    return e;
   }
   switch (id) {
     case param::kCalRawMin: value = c.raw_min[index]; break;
@@ -90,20 +88,9 @@ bool adc_budget_ok(uint16_t scan_hz, uint8_t oversample, uint16_t clock_khz) {
 }  // namespace
 
 Error config_set(Config& c, uint16_t id, uint8_t index, int32_t value, uint16_t& detail) {
-  detail = id;
-  proto::ParamInfo info;
-  if (!proto::param_info(id, info) || (info.boards & proto::kBoardTeleHand) == 0U) {
-    return Error::UNKNOWN_PARAM;
-  }
-  if (info.per_joint ? index >= kSliders : index != 0U) {
-    detail = index;
-    return Error::BAD_INDEX;
-  }
-  if (info.read_only) {
-    return Error::READ_ONLY;
-  }
-  if (value < info.min || value > info.max) {
-    return Error::OUT_OF_RANGE;
+  const Error e = proto::param_check_write(id, index, value, proto::kBoardTeleHand, detail);
+  if (e != Error::NONE) {
+    return e;
   }
   const uint16_t v16 = static_cast<uint16_t>(value);
   const uint8_t v8 = static_cast<uint8_t>(value);

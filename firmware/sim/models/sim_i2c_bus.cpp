@@ -72,20 +72,26 @@ hal::I2cStatus SimI2cBus::write(uint8_t addr, const uint8_t* data, size_t n) {
     }
     bytes_ += 1U + n;
   }
+  finish(t0, dur, addr, st, data, n, nullptr, 0, false);
+  return st;
+}
+
+void SimI2cBus::finish(uint64_t t0, uint64_t dur, uint8_t addr, hal::I2cStatus st, const uint8_t* w, size_t wn,
+                       const uint8_t* r, size_t rn, bool is_read) {
   clock_.advance(dur);
   busy_ns_ += dur;
   ++transactions_;
   if (logging_) {
-    I2cRecord r;
-    r.t_start_ns = t0;
-    r.t_end_ns = t0 + dur;
-    r.addr = addr;
-    r.written.assign(data, data + n);
-    r.is_read = false;
-    r.status = st;
-    log_.push_back(std::move(r));
+    I2cRecord rec;
+    rec.t_start_ns = t0;
+    rec.t_end_ns = t0 + dur;
+    rec.addr = addr;
+    rec.written.assign(w, w + wn);
+    rec.read.assign(r, r + rn);
+    rec.is_read = is_read;
+    rec.status = st;
+    log_.push_back(std::move(rec));
   }
-  return st;
 }
 
 hal::I2cStatus SimI2cBus::write_read(uint8_t addr, const uint8_t* w, size_t wn, uint8_t* r, size_t rn) {
@@ -119,20 +125,7 @@ hal::I2cStatus SimI2cBus::write_read(uint8_t addr, const uint8_t* w, size_t wn, 
       }
     }
   }
-  clock_.advance(dur);
-  busy_ns_ += dur;
-  ++transactions_;
-  if (logging_) {
-    I2cRecord rec;
-    rec.t_start_ns = t0;
-    rec.t_end_ns = t0 + dur;
-    rec.addr = addr;
-    rec.written.assign(w, w + wn);
-    rec.read.assign(r, r + rn);
-    rec.is_read = true;
-    rec.status = st;
-    log_.push_back(std::move(rec));
-  }
+  finish(t0, dur, addr, st, w, wn, r, rn, true);
   return st;
 }
 

@@ -59,6 +59,9 @@ class SimI2cBus : public hal::I2cBus {
     bool present;
   };
   Slot* find(uint8_t addr);
+  // Advances the clock by the transaction's bus time, counts it, and logs it.
+  void finish(uint64_t t0, uint64_t dur, uint8_t addr, hal::I2cStatus st, const uint8_t* w, size_t wn,
+              const uint8_t* r, size_t rn, bool is_read);
 
   SimClock& clock_;
   drivers::BusTiming timing_;

@@ -8,10 +8,9 @@
 //
 // Per cycle: bus time of the ADC part (12 starts + 12 reads) and of the motor part
 // (the changed PCA9685 registers), transactions, bytes (address bytes included). The
-// bus-bound rate is 1e6 / total bus us. The loop is also run back to back the way the
-// DeltaHand app schedules it (one transaction per poll, motor changes first, then the
-// ADC schedule, a control step when the ADC cycle ends): its cycle time includes the
-// waits for conversions that no traffic fills.
+// bus-bound rate is 1e6 / total bus us. The rate the firmware's own schedule reaches
+// (conversion waits, CPU time, serial traffic included) is deltahand.control_hz, measured
+// on the App itself in the virtual DeltaHand (bench/deltahand.py).
 //
 // Prints `# ...` lines for people and `BENCH <name> <value> <unit>` lines for tools.
 //   tilde_bench_bus [clock_hz]   another bus clock (default 400000); names get no suffix
@@ -60,8 +59,6 @@ struct Tally {
 struct Totals {
   Tally adc, motor;
   uint64_t max_total_ns = 0;
-  uint64_t loop_ns = 0;  // back to back, summed over the measured cycles
-  uint64_t max_loop_ns = 0;
   bool ok = true;
 };
 
@@ -149,10 +146,9 @@ Totals run(Scenario s) {
   MotorCommand cmd{};
   make_command(s, 0, cmd);
   rig.motors.write(cmd);
-  // Back to back, as the app polls: motor changes first, else the ADC schedule; the
-  // control step (a new command) when the ADC cycle ends, and the next cycle at once.
+  // Cycles back to back: motor changes first, else the ADC schedule; a new command
+  // when the ADC cycle ends, and the next cycle at once. Only bus time is counted.
   rig.adc.start_cycle(rig.clock.now_us());
-  uint64_t cycle_start = rig.clock.now_ns();
   int k = 0;
   rig.bus.clear_log();
   while (k < kWarmup + kCycles) {
@@ -165,7 +161,6 @@ Totals run(Scenario s) {
       continue;
     }
     // The cycle ended: account it, run the control step, start the next.
-    const uint64_t now = rig.clock.now_ns();
     if (k >= kWarmup) {
       uint64_t total = 0;
       for (const I2cRecord& r : rig.bus.log()) {
@@ -177,8 +172,6 @@ Totals run(Scenario s) {
         total += d;
       }
       t.max_total_ns = total > t.max_total_ns ? total : t.max_total_ns;
-      t.loop_ns += now - cycle_start;
-      t.max_loop_ns = now - cycle_start > t.max_loop_ns ? now - cycle_start : t.max_loop_ns;
       if (rig.adc.valid_mask() != 0x0FFF) {
         fprintf(stderr, "bench_bus: invalid joints in cycle %d\n", k);
         t.ok = false;
@@ -188,7 +181,6 @@ Totals run(Scenario s) {
     ++k;
     make_command(s, k, cmd);
     rig.motors.write(cmd);
-    cycle_start = now;
     rig.adc.start_cycle(rig.clock.now_us());
   }
   // The bridges must show the last command once it is flushed.
@@ -212,7 +204,6 @@ bool report(const char* name, const Totals& t) {
   const double adc_us = static_cast<double>(t.adc.ns) / n / 1000.0;
   const double motor_us = static_cast<double>(t.motor.ns) / n / 1000.0;
   const double total_us = adc_us + motor_us;
-  const double loop_us = static_cast<double>(t.loop_ns) / n / 1000.0;
   const double tx_adc = static_cast<double>(t.adc.transactions) / n;
   const double tx_motor = static_cast<double>(t.motor.transactions) / n;
   const double by_adc = static_cast<double>(t.adc.bytes) / n;
@@ -223,8 +214,6 @@ bool report(const char* name, const Totals& t) {
          static_cast<double>(t.max_total_ns) / 1000.0, tx_adc + tx_motor, by_adc + by_motor);
   printf("# %s: bus-bound rate %.0f Hz; at 250 Hz the bus is busy %.2f ms of %.2f ms (%.1f %%)\n", name,
          1e6 / total_us, total_us / 1000.0, kPeriod250Us / 1000.0, 100.0 * total_us / kPeriod250Us);
-  printf("# %s: back to back as the app schedules it: %.1f us a cycle (max %.1f), %.0f Hz\n", name, loop_us,
-         static_cast<double>(t.max_loop_ns) / 1000.0, 1e6 / loop_us);
   printf("BENCH deltahand.bus_adc_us_%s %.1f us\n", name, adc_us);
   printf("BENCH deltahand.bus_motor_us_%s %.1f us\n", name, motor_us);
   printf("BENCH deltahand.bus_cycle_us_%s %.1f us\n", name, total_us);
@@ -232,8 +221,6 @@ bool report(const char* name, const Totals& t) {
   printf("BENCH deltahand.bus_bytes_%s %.1f bytes\n", name, by_adc + by_motor);
   printf("BENCH deltahand.bus_rate_hz_%s %.0f Hz\n", name, 1e6 / total_us);
   printf("BENCH deltahand.bus_busy_250hz_pct_%s %.1f %%\n", name, 100.0 * total_us / kPeriod250Us);
-  printf("BENCH deltahand.loop_cycle_us_%s %.1f us\n", name, loop_us);
-  printf("BENCH deltahand.loop_rate_hz_%s %.0f Hz\n", name, 1e6 / loop_us);
   return t.ok;
 }
 

@@ -3,12 +3,11 @@ simavr) and the DeltaHand (the real DeltaHand firmware core on chip and actuator
 
 from .deltahand_sim import DeltaHandSimStats, VirtualDeltaHand
 from .deltahand_sim import find_binary as find_deltahand_binary
+from .process import Mode, SimError
 from .telehand_sim import (
     ADC_CHANNELS,
     SLIDER_PINS,
     SLIDER_TRAVEL_MM,
-    Mode,
-    SimError,
     SimStats,
     VirtualTeleHand,
     find_binary,

@@ -18,20 +18,13 @@ The binary is $TILDE_DELTAHAND_SIM, else build/native/firmware/sim/deltahand/del
 
 from __future__ import annotations
 
-import contextlib
 import os
-import select
-import socket
-import subprocess
-import tempfile
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
-from typing import IO, Any, Literal
+from typing import Any, Literal
 
-from .telehand_sim import REPO_ROOT, Mode, SimError, _find, _port_url
+from .process import REPO_ROOT, Mode, SimError, SimProcess, find_file, port_url, stats_fields
 
 DEFAULT_BINARY = REPO_ROOT / "build" / "native" / "firmware" / "sim" / "deltahand" / "deltahand_sim"
 ENV_BINARY = "TILDE_DELTAHAND_SIM"
@@ -43,12 +36,11 @@ STROKE_UM = 20_000
 TWIN_BAUD = 2_000_000
 
 Link = Literal["host", "twin"]
-_BANNER_KEYS = ("HOST", "TWIN", "CONTROL")
 
 
 def find_binary() -> Path:
     """The deltahand_sim executable ($TILDE_DELTAHAND_SIM or the native build)."""
-    return _find(ENV_BINARY, DEFAULT_BINARY, "deltahand_sim", "Build it with `make native`")
+    return find_file(ENV_BINARY, DEFAULT_BINARY, "deltahand_sim", "Build it with `make native`")
 
 
 @dataclass(frozen=True)
@@ -77,10 +69,7 @@ class DeltaHandSimStats:
 
     @classmethod
     def parse(cls, line: str) -> DeltaHandSimStats:
-        fields = line.split()
-        if not fields or fields[0] != "stats":
-            raise SimError(f"unexpected stats reply: {line!r}")
-        raw = dict(f.split("=", 1) for f in fields[1:] if "=" in f)
+        raw = stats_fields(line)
         try:
             return cls(
                 sim_us=int(raw["sim_us"]),
@@ -120,7 +109,7 @@ def _check_index(what: str, value: int, count: int) -> int:
     return int(value)
 
 
-class VirtualDeltaHand:
+class VirtualDeltaHand(SimProcess):
     """A running deltahand_sim process and its control connection.
 
     Starts the harness on construction; `close()` (or leaving the `with` block) stops
@@ -148,15 +137,6 @@ class VirtualDeltaHand:
     ) -> None:
         self.binary = Path(binary) if binary is not None else find_binary()
         self.mode: Mode = mode
-        self.command_timeout_s = command_timeout_s
-        self.returncode: int | None = None
-        self._own_log = log is None
-        if log is None:
-            fd, log_name = tempfile.mkstemp(prefix="deltahand_sim_", suffix=".log")
-            os.close(fd)
-            self.log_path = Path(log_name)
-        else:
-            self.log_path = Path(log)
         args = [str(self.binary), "--mode", mode, "--host", host, "--twin", twin, "--control", "tcp:0"]
         if storage is not None:
             args += ["--storage", str(storage)]
@@ -171,145 +151,18 @@ class VirtualDeltaHand:
         if start_um is not None:
             args += ["--start-um", str(int(start_um))]
         args += list(extra_args)
-        self._log_file: IO[bytes] = open(self.log_path, "wb")  # noqa: SIM115 (closed in close())
-        self._proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self._log_file)
-        self._sock: socket.socket | None = None
-        self._rfile: IO[bytes] | None = None
-        try:
-            ports = self._read_banner(startup_timeout_s)
-            self.host = _port_url(ports["HOST"])
-            self.twin = _port_url(ports["TWIN"])
-            control = ports["CONTROL"]
-            if not control.startswith("tcp:"):
-                raise SimError(f"unexpected CONTROL line: {control!r}")
-            addr, _, port = control[len("tcp:") :].rpartition(":")
-            self.control_address = (addr, int(port))
-            self._sock = socket.create_connection(self.control_address, timeout=startup_timeout_s)
-            self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._rfile = self._sock.makefile("rb")
-        except BaseException:
-            self._kill()
-            raise
-
-    # -- process management -------------------------------------------------
-
-    def _log_tail(self, limit: int = 4000) -> str:
-        try:
-            text = self.log_path.read_text(errors="replace")
-        except OSError:
-            return ""
-        return text[-limit:]
-
-    def _read_banner(self, timeout_s: float) -> dict[str, str]:
-        assert self._proc.stdout is not None
-        out = self._proc.stdout
-        deadline = time.monotonic() + timeout_s
-        ports: dict[str, str] = {}
-        pending = b""
-        while True:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise SimError(f"deltahand_sim did not print READY within {timeout_s:.0f} s\n{self._log_tail()}")
-            ready, _, _ = select.select([out], [], [], left)
-            if not ready:
-                continue
-            chunk = os.read(out.fileno(), 4096)
-            if not chunk:
-                self._proc.wait(timeout=5)
-                raise SimError(
-                    f"deltahand_sim exited with status {self._proc.returncode} before READY "
-                    f"({' '.join(map(str, self._proc.args))}):\n{self._log_tail()}"  # type: ignore[arg-type]
-                )
-            pending += chunk
-            while b"\n" in pending:
-                raw, pending = pending.split(b"\n", 1)
-                line = raw.decode(errors="replace").strip()
-                if line == "READY":
-                    missing = set(_BANNER_KEYS) - ports.keys()
-                    if missing:
-                        raise SimError(f"deltahand_sim banner lacks {sorted(missing)}")
-                    return ports
-                key, _, value = line.partition(" ")
-                if key in _BANNER_KEYS:
-                    ports[key] = value.strip()
-
-    def _kill(self) -> int:
-        if self._proc.poll() is None:
-            self._proc.terminate()
-            try:
-                self._proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._proc.kill()
-                self._proc.wait()
-        self.returncode = self._proc.returncode
-        self._close_files()
-        return self.returncode
-
-    def _close_files(self) -> None:
-        if self._rfile is not None:
-            self._rfile.close()
-            self._rfile = None
-        if self._sock is not None:
-            self._sock.close()
-            self._sock = None
-        if self._proc.stdout is not None:
-            self._proc.stdout.close()
-        self._log_file.close()
-
-    @property
-    def alive(self) -> bool:
-        return self._proc.poll() is None
-
-    def close(self, timeout_s: float = 10.0) -> int:
-        """Stop the harness; return its exit status."""
-        if self.returncode is not None:
-            return self.returncode
-        if self._proc.poll() is None and self._sock is not None:
-            with contextlib.suppress(OSError, SimError):
-                self.command("quit", timeout_s=timeout_s)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                self._proc.wait(timeout=timeout_s)
-        code = self._kill()
-        if self._own_log and code == 0:
-            with contextlib.suppress(OSError):
-                self.log_path.unlink()
-        return code
-
-    def __enter__(self) -> VirtualDeltaHand:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+        super().__init__(
+            "deltahand_sim",
+            args,
+            ("HOST", "TWIN", "CONTROL"),
+            log=log,
+            startup_timeout_s=startup_timeout_s,
+            command_timeout_s=command_timeout_s,
+        )
+        self.host = port_url(self.ports["HOST"])
+        self.twin = port_url(self.ports["TWIN"])
 
     # -- control protocol ---------------------------------------------------
-
-    def command(self, line: str, *, timeout_s: float | None = None) -> str:
-        """Send one control line and return the reply line; `err ...` raises SimError."""
-        if self._sock is None or self._rfile is None:
-            raise SimError("the simulator is closed")
-        self._sock.settimeout(timeout_s if timeout_s is not None else self.command_timeout_s)
-        try:
-            self._sock.sendall(line.encode() + b"\n")
-            reply = self._rfile.readline()
-        except TimeoutError as exc:
-            raise SimError(f"no reply to {line!r} in time") from exc
-        except OSError as exc:
-            raise SimError(f"control connection failed on {line!r}: {exc}\n{self._log_tail()}") from exc
-        if not reply:
-            self._proc.poll()
-            raise SimError(
-                f"deltahand_sim closed the control connection on {line!r} "
-                f"(exit status {self._proc.returncode}):\n{self._log_tail()}"
-            )
-        text = reply.decode(errors="replace").strip()
-        if text.startswith("err"):
-            raise SimError(f"{line!r}: {text}")
-        return text
 
     def time(self) -> tuple[int, int]:
         """(simulated microseconds, the board's own clock in ns).
@@ -318,16 +171,7 @@ class VirtualDeltaHand:
         ahead of it by what its last main-loop pass (an I2C transaction, a control step)
         or the boot overran.
         """
-        fields = self.command("time").split()
-        return int(fields[1]), int(fields[2])
-
-    def time_us(self) -> int:
-        return self.time()[0]
-
-    def run_us(self, us: int, *, timeout_s: float | None = None) -> int:
-        """Advance simulated time by us (lockstep; other modes just wait); return the new time."""
-        limit = timeout_s if timeout_s is not None else self.command_timeout_s + us / 1e6 * 10.0
-        return int(self.command(f"run {int(us)}", timeout_s=limit).split()[1])
+        return super().time()
 
     def positions_um(self) -> list[int]:
         """The 12 actuators' true output positions (the plants', not the firmware's reading), um."""
@@ -381,7 +225,7 @@ class VirtualDeltaHand:
 
     def reset(self) -> int:
         """Power-cycle the board (storage kept, actuators stay where they are); return the time."""
-        return int(self.command("reset").split()[1])
+        return super().reset()
 
     def stats(self) -> DeltaHandSimStats:
         return DeltaHandSimStats.parse(self.command("stats"))
