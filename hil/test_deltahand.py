@@ -24,12 +24,14 @@ def fault_bit(code: m.FaultCode) -> int:
     return 1 << int(code)
 
 
-def test_info_identifies_the_deltahand(deltahand_device: Device) -> None:
+def test_info_identifies_the_deltahand(deltahand: DeltaHandRig, deltahand_device: Device) -> None:
     info = deltahand_device.info
     assert info is not None
     assert info.board_kind in (m.BoardKind.DELTAHAND, m.BoardKind.VIRTUAL_DELTAHAND)
     assert info.schema_hash == m.SCHEMA_HASH
     assert info.capabilities & m.Capability.JOINT_STATE and info.capabilities & m.Capability.TWIN_SINK
+    _rtt, pong = deltahand.call(deltahand_device.ping)
+    assert pong.mcu_tx_us >= pong.mcu_rx_us > 0
 
 
 def test_step_response_settles_within_2_percent_without_overshoot(
