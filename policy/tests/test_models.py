@@ -66,6 +66,24 @@ def test_resnet18_groupnorm_shapes_and_params() -> None:
     assert net(torch.rand(1, 3, 48, 64)).shape == (1, 512)
     small = ResNet18GN(width=8)
     assert small(torch.rand(3, 3, 40, 56)).shape == (3, 64)
+    keyed = ResNet18GN(width=8, pool="spatial_softmax", num_keypoints=5)
+    assert keyed(torch.rand(3, 3, 40, 56)).shape == (3, 10)
+
+
+def test_spatial_softmax_finds_the_bright_spot() -> None:
+    """The keypoint follows a hot pixel: its expected (x, y) is the pixel's place in [-1, 1]."""
+    from tilde_policy.models.resnet import SpatialSoftmax
+
+    ss = SpatialSoftmax(1, 1)
+    with torch.no_grad():
+        ss.keypoints.weight.fill_(1.0)
+        ss.keypoints.bias.zero_()
+    x = torch.zeros(2, 1, 9, 11)
+    x[0, 0, 0, 10] = 50.0  # top right
+    x[1, 0, 4, 5] = 50.0  # centre
+    out = ss(x)
+    assert torch.allclose(out[0], torch.tensor([1.0, -1.0]), atol=1e-3)
+    assert torch.allclose(out[1], torch.tensor([0.0, 0.0]), atol=1e-3)
 
 
 @pytest.mark.parametrize("down_dims", [(32,), (32, 64), (16, 32, 64)])
@@ -146,7 +164,8 @@ def test_default_configs_follow_the_recipe() -> None:
         "squaredcos_cap_v2",
         "epsilon",
     )
-    assert d.image_feature_dim == 512 and d.obs_feature_dim == (512 + 12) * 2
+    assert d.pool == "spatial_softmax" and d.image_feature_dim == 64 and d.obs_feature_dim == (64 + 12) * 2
+    assert DiffusionConfig(pool="avg").image_feature_dim == 512
     i = IBCConfig()
     assert (i.num_negatives, i.inference_samples, i.inference_iterations, i.inference_noise_scale) == (
         256,
@@ -154,11 +173,12 @@ def test_default_configs_follow_the_recipe() -> None:
         3,
         0.33,
     )
-    # The paper's BC MLP: {(512+12)*2, 1024, 1024, 512, 256, 12*8} (horizon 8 gives its 12*8 outputs).
+    # The paper's BC MLP: {in, 1024, 1024, 512, 256, 12*8} (horizon 8 gives its 12*8 outputs); in is the
+    # encoder's (2*32 keypoints + 12) * 2 steps.
     bc = BCPolicy(BCConfig(horizon=8))
     linears = [m for m in bc.mlp if isinstance(m, nn.Linear)]
     assert [(m.in_features, m.out_features) for m in linears] == [
-        (1048, 1024),
+        ((64 + 12) * 2, 1024),
         (1024, 1024),
         (1024, 512),
         (512, 256),

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 _BETA_SCHEDULES = ("squaredcos_cap_v2", "linear")
+_POOLS = ("spatial_softmax", "avg")
 _PREDICTION_TYPES = ("epsilon", "sample")
 
 
@@ -44,7 +45,11 @@ class PolicyConfig:
     n_obs_steps: int = 2
     horizon: int = 16
     n_action_steps: int = 8
-    encoder_width: int = 64  # ResNet18 base channels; 64 -> 512-d features per camera
+    encoder_width: int = 64  # ResNet18 base channels (64 as in torchvision's resnet18)
+    # Chi et al. replace ResNet's global average pool with a spatial softmax (keypoints' expected
+    # x, y), which keeps where things are in the image; "avg" is the plain 8*width-d pool.
+    pool: str = "spatial_softmax"
+    num_keypoints: int = 32
 
     def __post_init__(self) -> None:
         if not isinstance(self.cameras, tuple):
@@ -55,7 +60,17 @@ class PolicyConfig:
         if len(set(self.cameras)) != len(self.cameras):
             raise ValueError(f"camera names must be unique, got {self.cameras!r}")
         _int_tuple("image_size", self.image_size, length=2)
-        for name in ("state_dim", "action_dim", "n_obs_steps", "horizon", "n_action_steps", "encoder_width"):
+        if self.pool not in _POOLS:
+            raise ValueError(f"pool must be one of {_POOLS}, got {self.pool!r}")
+        for name in (
+            "state_dim",
+            "action_dim",
+            "n_obs_steps",
+            "horizon",
+            "n_action_steps",
+            "encoder_width",
+            "num_keypoints",
+        ):
             _positive_int(name, getattr(self, name))
         if self.n_action_steps > self.horizon:
             raise ValueError(f"n_action_steps ({self.n_action_steps}) must be <= horizon ({self.horizon})")
@@ -70,8 +85,8 @@ class PolicyConfig:
 
     @property
     def image_feature_dim(self) -> int:
-        """Feature size of one camera's ResNet18 (512 at encoder_width=64)."""
-        return 8 * self.encoder_width
+        """Feature size of one camera: 2 * num_keypoints (spatial softmax) or 8 * encoder_width (avg)."""
+        return 2 * self.num_keypoints if self.pool == "spatial_softmax" else 8 * self.encoder_width
 
     @property
     def obs_feature_dim(self) -> int:

@@ -21,7 +21,12 @@ class ObsEncoder(nn.Module):
         self.cameras = config.cameras
         self.n_obs_steps = config.n_obs_steps
         self.state_dim = config.state_dim
-        self.backbones = nn.ModuleDict({cam: ResNet18GN(config.encoder_width) for cam in config.cameras})
+        self.backbones = nn.ModuleDict(
+            {
+                cam: ResNet18GN(config.encoder_width, pool=config.pool, num_keypoints=config.num_keypoints)
+                for cam in config.cameras
+            }
+        )
         self.out_dim = config.obs_feature_dim
 
     def _steps(self, x: torch.Tensor, key: str) -> torch.Tensor:

@@ -1,4 +1,5 @@
-"""ResNet18 with GroupNorm (C/16 groups) instead of BatchNorm, in plain torch (no torchvision)."""
+"""ResNet18 with GroupNorm (C/16 groups) instead of BatchNorm, in plain torch (no torchvision),
+pooled by a spatial softmax (Chi et al.; robomimic's SpatialSoftmax) or a global average."""
 
 from __future__ import annotations
 
@@ -31,12 +32,34 @@ class BasicBlock(nn.Module):
         return torch.relu(out + identity)
 
 
-class ResNet18GN(nn.Module):
-    """ResNet18 trunk + global average pool: (N, 3, H, W) -> (N, 8*width); 512-d at width 64."""
+class SpatialSoftmax(nn.Module):
+    """(N, C, H, W) -> (N, 2K): a 1x1 conv to K keypoint maps, a softmax over each map, and
+    the expected (x, y) in [-1, 1] of each keypoint."""
 
-    def __init__(self, width: int = 64, in_channels: int = 3) -> None:
+    def __init__(self, in_channels: int, num_keypoints: int) -> None:
         super().__init__()
-        self.out_dim = 8 * width
+        self.keypoints = nn.Conv2d(in_channels, num_keypoints, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        n, _, h, w = x.shape
+        att = torch.softmax(self.keypoints(x).flatten(2), dim=-1)  # (N, K, H*W)
+        ys = torch.linspace(-1.0, 1.0, h, device=x.device, dtype=x.dtype)
+        xs = torch.linspace(-1.0, 1.0, w, device=x.device, dtype=x.dtype)
+        grid_y, grid_x = torch.meshgrid(ys, xs, indexing="ij")
+        ex = (att * grid_x.reshape(1, 1, -1)).sum(-1)
+        ey = (att * grid_y.reshape(1, 1, -1)).sum(-1)
+        return torch.stack((ex, ey), dim=-1).reshape(n, -1)
+
+
+class ResNet18GN(nn.Module):
+    """ResNet18 trunk + pool: (N, 3, H, W) -> (N, out_dim). out_dim is 2 * num_keypoints with
+    the spatial softmax, 8 * width (512 at width 64) with the average pool."""
+
+    def __init__(self, width: int = 64, in_channels: int = 3, pool: str = "avg", num_keypoints: int = 32) -> None:
+        super().__init__()
+        if pool not in ("avg", "spatial_softmax"):
+            raise ValueError(f"pool must be 'avg' or 'spatial_softmax', got {pool!r}")
+        self.out_dim = 8 * width if pool == "avg" else 2 * num_keypoints
         self.stem = nn.Sequential(
             nn.Conv2d(in_channels, width, 7, stride=2, padding=3, bias=False),
             _norm(width),
@@ -51,10 +74,15 @@ class ResNet18GN(nn.Module):
             stages.append(nn.Sequential(BasicBlock(in_ch, out_ch, stride), BasicBlock(out_ch, out_ch)))
             in_ch = out_ch
         self.layers = nn.Sequential(*stages)
-        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.pool: nn.Module = (
+            nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten(1))
+            if pool == "avg"
+            else SpatialSoftmax(in_ch, num_keypoints)
+        )
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.flatten(self.pool(self.layers(self.stem(x))), 1)
+        out: torch.Tensor = self.pool(self.layers(self.stem(x)))
+        return out
