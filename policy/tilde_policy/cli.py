@@ -26,18 +26,13 @@ from tilde_policy.checkpoint import (
     resolve_checkpoint,
 )
 from tilde_policy.config.configuration_data import DataConfig
-from tilde_policy.config.configuration_models import BCConfig, DiffusionConfig, IBCConfig
+from tilde_policy.config.configuration_models import POLICY_CONFIGS
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import Normalizer, SequenceDataset, make_datasets, split_episodes
 from tilde_policy.models import make_policy
 from tilde_policy.train import seed_everything, train
 from tilde_sdk.dataset import ReplayBuffer
 
-POLICY_CONFIGS: dict[str, type[DiffusionConfig] | type[BCConfig] | type[IBCConfig]] = {
-    "dp": DiffusionConfig,
-    "bc": BCConfig,
-    "ibc": IBCConfig,
-}
 # CLI flag -> TrainConfig field; None defaults mean "not given" (TrainConfig / the checkpoint decides).
 _TRAIN_FLAGS = (
     "steps",

@@ -40,7 +40,9 @@ from tilde_policy.checkpoint import (
     resolve_checkpoint,
     save_checkpoint,
 )
+from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_train import TrainConfig
+from tilde_policy.data.dataset import dataset_meta
 from tilde_policy.models.ema import EMAModel
 
 Batch = dict[str, Any]
@@ -189,12 +191,15 @@ def run_config(policy: nn.Module, cfg: TrainConfig, data_config: Any, policy_typ
     """The JSON ``config.json`` body: policy_type tag + policy / data / train configs."""
     pcfg = getattr(policy, "config", None)
     data = data_config.to_dict() if hasattr(data_config, "to_dict") else config_to_dict(data_config)
-    return {
+    out = {
         "policy_type": policy_type or _policy_type(policy),
         "policy": config_to_dict(pcfg),
         "data": data,
         "train": cfg.to_dict(),
     }
+    if isinstance(data_config, DataConfig) and Path(data_config.path).exists():
+        out["dataset"] = dataset_meta(data_config)  # the runner's frame sizes and step period
+    return out
 
 
 @torch.no_grad()

@@ -183,3 +183,10 @@ class IBCConfig(PolicyConfig):
 
 
 ModelConfig = DiffusionConfig | BCConfig | IBCConfig
+
+# The checkpoint's policy_type tag -> its config class (also the CLI's --policy choices).
+POLICY_CONFIGS: dict[str, type[DiffusionConfig] | type[BCConfig] | type[IBCConfig]] = {
+    "dp": DiffusionConfig,
+    "bc": BCConfig,
+    "ibc": IBCConfig,
+}

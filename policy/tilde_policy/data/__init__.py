@@ -6,7 +6,7 @@
 
 from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.data.augment import center_crop, joint_noise, random_crop, random_rotate, rotate
-from tilde_policy.data.dataset import ACTION_KEY, STATE_KEY, SequenceDataset, check_buffer, make_datasets
+from tilde_policy.data.dataset import ACTION_KEY, STATE_KEY, SequenceDataset, check_buffer, dataset_meta, make_datasets
 from tilde_policy.data.normalizer import Normalizer, is_image_key
 from tilde_policy.data.sampler import SequenceSampler, episode_windows, split_episodes, window_offsets
 
@@ -19,6 +19,7 @@ __all__ = [
     "SequenceSampler",
     "center_crop",
     "check_buffer",
+    "dataset_meta",
     "episode_windows",
     "is_image_key",
     "joint_noise",

@@ -117,6 +117,17 @@ class SequenceDataset(Dataset[Batch]):
         return {"obs": obs, "action": action}
 
 
+def dataset_meta(cfg: DataConfig) -> dict[str, Any]:
+    """What a runner needs of the buffer at deployment, stored in the checkpoint: the rate the
+    buffer was built at (one step = downsample / rate_hz s) and each camera's stored frame size."""
+    rb = ReplayBuffer(cfg.path)
+    check_buffer(rb, cfg)
+    return {
+        "rate_hz": rb.rate_hz,
+        "frame_sizes": {cam: [int(v) for v in rb["img_" + cam].shape[1:3]] for cam in cfg.cameras},
+    }
+
+
 def make_datasets(cfg: DataConfig) -> tuple[SequenceDataset, SequenceDataset, Normalizer]:
     """(train, val, normalizer): episodes split per `cfg`, the normaliser fitted on the train episodes' steps."""
     rb = ReplayBuffer(cfg.path)

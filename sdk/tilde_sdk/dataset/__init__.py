@@ -5,6 +5,7 @@ See docs/recording-and-datasets.md.
 """
 
 from .build import BuildConfig, BuildReport, build_replay_buffer
+from .images import resize_frame
 from .lerobot import LeRobotExportConfig, export_lerobot
 from .replay_buffer import ReplayBuffer
 from .sync import hold_indices, tick_times
@@ -17,5 +18,6 @@ __all__ = [
     "build_replay_buffer",
     "export_lerobot",
     "hold_indices",
+    "resize_frame",
     "tick_times",
 ]
