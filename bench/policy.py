@@ -9,6 +9,11 @@
   Target <= 50 ms on the 2-core CPU (20 Hz).
 - policy.train_samples_per_s: training samples per second (forward, backward, AdamW
   step) for both configurations, on random data of the right shapes.
+- policy.runner_*: the compact policy (random weights: timing only) driving the virtual
+  DeltaHand closed loop through tilde_policy.runner for 20 s, with the FK-drawn in-hand
+  camera at 30 fps (240x320, resized to 108x144 and centre-cropped to 96x128): chunk
+  latency from observation to actions, late chunks, stalls (the hand out of planned
+  actions) and the send rate. Target: 0 stalls at 50 Hz sends.
 """
 
 from __future__ import annotations
@@ -91,11 +96,45 @@ def bench_train(name: str, cfg: DiffusionConfig, device: str, batch: int, steps:
     print(f"BENCH policy.train_samples_per_s_{name} {batch / (ms / 1e3):.1f} samples/s (batch {batch}, {device})")
 
 
+def bench_runner(seconds: float) -> None:
+    import numpy as np
+
+    from tilde_policy.config.configuration_data import DataConfig
+    from tilde_policy.data import Normalizer
+    from tilde_policy.runner import LoadedPolicy, PolicyRunner, RunnerConfig
+    from tilde_sdk.deltahand import DeltaHand
+    from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
+    from tilde_sdk.sim.hand_camera import hand_camera
+
+    cfg = COMPACT
+    span = np.stack([np.full(12, 5.0, np.float32), np.full(12, 15.0, np.float32)])  # actions stay mid-stroke
+    norm = Normalizer().fit({"state": span, "action": span})
+    data = DataConfig(path="-", cameras=cfg.cameras, image_size=cfg.image_size)
+    lp = LoadedPolicy.from_parts(make_policy(cfg), norm, data, rate_hz=20.0, frame_sizes={"in_hand": (108, 144)})
+    with VirtualDeltaHand(mode="realtime") as sim, DeltaHand(sim.host) as hand, hand_camera(hand, fps=30.0) as cam:
+        hand.position_mode()
+        cam.wait_first(5.0)
+        res = PolicyRunner(lp, hand, {"in_hand": cam}, RunnerConfig(control_hz=50.0)).run(duration_s=seconds)
+    st = res.stats
+    steps = cfg.num_inference_steps
+    where = f"compact DP DDIM-{steps}, step {lp.step_s * 1e3:.0f} ms, {seconds:g} s, stop: {res.stop_reason}"
+    print(
+        f"BENCH policy.runner_latency_ms {st.latency_ms_p50:.1f} p50 / {st.latency_ms_p95:.1f} p95 / "
+        f"{st.latency_ms_max:.1f} max over {st.chunks} chunks ({where})"
+    )
+    print(
+        f"BENCH policy.runner_stalls {st.stalls} stalls, {st.stall_s * 1e3:.0f} ms held, {st.late_chunks} late chunks, "
+        f"lead {st.lead_steps} steps"
+    )
+    print(f"BENCH policy.runner_send_hz {st.send_hz:.1f} Hz (target 50), {st.clipped_sends} clipped")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument("--reps", type=int, default=10)
-    ap.add_argument("--only", choices=["compact", "paper"], default=None)
+    ap.add_argument("--only", choices=["compact", "paper", "runner"], default=None)
+    ap.add_argument("--runner-seconds", type=float, default=20.0)
     args = ap.parse_args()
     print(f"# torch {torch.__version__}, {torch.get_num_threads()} CPU threads, device {args.device}")
     if args.only in (None, "compact"):
@@ -104,6 +143,8 @@ def main() -> None:
     if args.only in (None, "paper"):
         bench_infer("paper", PAPER, args.device, ddpm=True, reps=max(2, args.reps // 5))
         bench_train("paper", PAPER, args.device, batch=8 if args.device == "cpu" else 64, steps=2)
+    if args.only in (None, "runner") and args.device == "cpu":
+        bench_runner(args.runner_seconds)
 
 
 if __name__ == "__main__":

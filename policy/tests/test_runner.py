@@ -346,3 +346,24 @@ def test_missing_camera_is_a_clear_error(hand: DeltaHand) -> None:
         PolicyRunner(lp, hand, {}, RunnerConfig())
     with pytest.raises(ValueError, match="control_hz"):
         RunnerConfig(control_hz=0)
+
+
+def test_cli_run_on_the_virtual_hand(tmp_path: Path) -> None:
+    """`tilde-policy run` end to end: a checkpoint with a camera, the virtual hand, its FK camera."""
+    from tilde_policy.cli import main
+
+    rb = make_replay_buffer(tmp_path / "rb.zarr", n_episodes=2, lengths=20, image_size=(60, 80), cameras=("in_hand",))
+    assert main([
+        "train", "--data", str(rb), "--out", str(tmp_path / "run"), "--policy", "dp", "--steps", "2",
+        "--batch-size", "4", "--warmup-steps", "1", "--image-size", "48", "64", "--no-progress",
+        "--model-opt", "down_dims=[16,32]", "--model-opt", "encoder_width=8", "--model-opt", "step_embed_dim=16",
+    ]) == 0  # fmt: skip
+    log = tmp_path / "run.jsonl"
+    with VirtualDeltaHand(mode="realtime") as sim:
+        rc = main([
+            "run", "--checkpoint", str(tmp_path / "run"), "--deltahand", sim.host, "--camera", "in_hand=virtual",
+            "--duration", "1.5", "--log", str(log), "--threads", "1",
+        ])  # fmt: skip
+    assert rc == 0
+    stop = open_log(log)[-1]
+    assert stop["event"] == "stop" and stop["reason"] == "duration" and stop["held"] and stop["stats"]["sends"] > 30

@@ -2,6 +2,7 @@
 
     tilde-policy train --data demos.zarr --out runs/dp --policy dp [--steps N | --epochs N] [--resume DIR]
     tilde-policy finetune --from runs/dp --data demos.zarr corrections.zarr --out runs/dp-ft --steps N
+    tilde-policy run --checkpoint runs/dp --deltahand deltahand --camera in_hand=SPEC [--duration S]
 
 Runs under ``torchrun --nproc_per_node=N -m tilde_policy.cli train ...`` unchanged (see docs/policy.md).
 """
@@ -25,6 +26,7 @@ from tilde_policy.checkpoint import (
     load_weights,
     resolve_checkpoint,
 )
+from tilde_policy.cli_run import add_run_parser, cmd_run
 from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_models import POLICY_CONFIGS
 from tilde_policy.config.configuration_train import TrainConfig
@@ -114,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--out", required=True)
     f.add_argument("--raw-weights", action="store_true", help="start from the raw weights, not the EMA ones")
     _add_train_args(f)
+    add_run_parser(sub)
     return parser
 
 
@@ -223,8 +226,10 @@ def _cmd_finetune(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.threads is not None:
+    if getattr(args, "threads", None) is not None:
         torch.set_num_threads(args.threads)
+    if args.command == "run":
+        return cmd_run(args)
     if args.command == "train":
         return _cmd_train(args)
     return _cmd_finetune(args)

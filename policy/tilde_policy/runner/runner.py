@@ -202,6 +202,8 @@ class PolicyRunner:
             reason, detail = stop.reason, stop.detail
         except TildeError as exc:
             reason, detail = "disconnected", f"{type(exc).__name__}: {exc}"
+        except KeyboardInterrupt:  # Ctrl-C: still leave the hand holding
+            reason, detail = "stopped", "interrupted"
         finally:
             if not math.isnan(stall_since):
                 stall_s += time.monotonic() - stall_since
