@@ -1,6 +1,6 @@
 # Tilde: one entry point for building, testing and benchmarking everything.
 #   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
-#   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy)
+#   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy, world)
 #   make demo          the main job on the virtual rig (no hardware)
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
 #   make golden        rewrite protocol/golden.json after a deliberate wire change
@@ -12,7 +12,7 @@ PY := .venv/bin/python
 NATIVE := build/native
 JOBS ?= $(shell nproc)
 B ?= all
-BENCH_GROUPS := protocol telehand deltahand sdk policy
+BENCH_GROUPS := protocol telehand deltahand sdk policy world
 
 .PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest policy-test hil test bench demo clean \
         $(addprefix bench-,$(BENCH_GROUPS))
@@ -93,8 +93,11 @@ bench-deltahand: native avr-images
 bench-sdk: native avr-images
 	$(PY) bench/sdk.py
 
-bench-policy: setup
+bench-policy: setup native
 	$(PY) bench/policy.py
+
+bench-world: setup native
+	$(PY) bench/world.py
 
 demo: native avr-images
 	$(PY) -m tilde_sdk.demo
