@@ -3,6 +3,7 @@
     tilde-policy train --data demos.zarr --out runs/dp --policy dp [--steps N | --epochs N] [--resume DIR]
     tilde-policy finetune --from runs/dp --data demos.zarr corrections.zarr --out runs/dp-ft --steps N
     tilde-policy run --checkpoint runs/dp --deltahand deltahand --camera in_hand=SPEC [--duration S]
+    tilde-policy dagger --checkpoint runs/dp --deltahand SPEC --telehand SPEC --camera in_hand=SPEC --out corrections
 
 Runs under ``torchrun --nproc_per_node=N -m tilde_policy.cli train ...`` unchanged (see docs/policy.md).
 """
@@ -30,6 +31,7 @@ from tilde_policy.cli_run import add_run_parser, cmd_run
 from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_models import POLICY_CONFIGS
 from tilde_policy.config.configuration_train import TrainConfig
+from tilde_policy.dagger.cli import add_dagger_parser, cmd_dagger
 from tilde_policy.data import Normalizer, SequenceDataset, make_datasets, split_episodes
 from tilde_policy.models import make_policy
 from tilde_policy.train import seed_everything, train
@@ -117,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--raw-weights", action="store_true", help="start from the raw weights, not the EMA ones")
     _add_train_args(f)
     add_run_parser(sub)
+    add_dagger_parser(sub)
     return parser
 
 
@@ -230,6 +233,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         torch.set_num_threads(args.threads)
     if args.command == "run":
         return cmd_run(args)
+    if args.command == "dagger":
+        return cmd_dagger(args)
     if args.command == "train":
         return _cmd_train(args)
     return _cmd_finetune(args)

@@ -28,7 +28,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 import zarr
@@ -38,6 +37,7 @@ from ..desired_source import DesiredSource
 from ..recorder.desired import resolve_source
 from ..recorder.episode_format import ACTIONS, JOINT_STATE, SLIDERS
 from ..recorder.reader import Episode, FrameStore, list_episodes, load_episode
+from .images import resize_frame
 from .sync import hold_indices, tick_times
 
 ActionSource = DesiredSource
@@ -59,6 +59,7 @@ class BuildConfig:
     cameras: Sequence[str] | None = None  # None: every camera of the first episode used
     action_source: ActionSource = "auto"
     overwrite: bool = False
+    tags: Sequence[str] | None = None  # build only episodes tagged with every one of these (meta.json "tags")
 
 
 @dataclass
@@ -176,6 +177,7 @@ class _Builder:
             "source": str(ep.path),
             "episode_index": m.get("episode_index"),
             "task": m.get("task", ""),
+            "tags": list(episode_tags(m)),
             "complete": ep.complete,
             "end_reason": m.get("end_reason"),
             "action_source": source,
@@ -195,8 +197,7 @@ class _Builder:
         for i in frames:
             if cache is None or cache[0] != i:  # sample-and-hold repeats a frame: decode it once
                 img = store.image(int(i))
-                if size is not None and img.shape[:2] != size:
-                    img = np.asarray(cv2.resize(img, (size[1], size[0]), interpolation=cv2.INTER_AREA), np.uint8)
+                img = resize_frame(img, size)
                 cache = (int(i), img)
             batch.append(cache[1])
             if len(batch) == _IMAGE_BATCH:
@@ -227,6 +228,12 @@ class _Builder:
         }
 
 
+def episode_tags(meta: dict[str, Any]) -> tuple[str, ...]:
+    """An episode's tags (EpisodeSettings.tags); () for episodes recorded before tags existed."""
+    tags = meta.get("tags") or ()
+    return tuple(str(t) for t in tags)
+
+
 def build_replay_buffer(recordings: Path | Sequence[Path], out: Path, config: BuildConfig | None = None) -> BuildReport:
     """Builds `out` (a .zarr folder) from one or more recording folders."""
     cfg = config or BuildConfig()
@@ -238,6 +245,8 @@ def build_replay_buffer(recordings: Path | Sequence[Path], out: Path, config: Bu
     shutil.rmtree(partial, ignore_errors=True)
     builder = _Builder(zarr.open_group(str(partial), mode="w", zarr_format=2), cfg)
     report = BuildReport(out)
+    # A lone string is one tag, not its letters.
+    wanted_tags = (cfg.tags,) if isinstance(cfg.tags, str) else tuple(cfg.tags or ())
     for root in roots:
         for path in list_episodes(root):
             try:
@@ -248,6 +257,10 @@ def build_replay_buffer(recordings: Path | Sequence[Path], out: Path, config: Bu
             with ep:
                 if not ep.complete and not cfg.include_incomplete:
                     report.skipped.append({"source": str(path), "reason": "incomplete"})
+                    continue
+                missing = [t for t in wanted_tags if t not in episode_tags(ep.meta)]
+                if missing:
+                    report.skipped.append({"source": str(path), "reason": f"not tagged {missing}"})
                     continue
                 try:
                     report.episodes.append(builder.add(ep))

@@ -61,6 +61,15 @@ class EpisodeSettings:
     target_rates: Mapping[str, float | None] = field(default_factory=dict)  # by stream name
     min_rate_fraction: float | None = 0.84
     writer: WriterConfig = field(default_factory=WriterConfig)
+    # Labels for what kind of data this is (e.g. "dagger" for a correction), so a dataset
+    # can be built from, or told apart by, them; written to meta.json as a list.
+    tags: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        tags: Any = self.tags  # checked at run time: a lone str would pass as its letters
+        if isinstance(tags, str) or not all(isinstance(t, str) and t for t in tags):
+            raise ValueError(f"tags must be a sequence of non-empty strings, got {tags!r}")
+        object.__setattr__(self, "tags", tuple(tags))
 
 
 def _mapped(device: Device, mcu_us: int) -> float:
@@ -111,6 +120,7 @@ class EpisodeRecorder:
             "format_version": FORMAT_VERSION,
             "episode_index": self.index,
             "task": self.settings.task,
+            "tags": list(self.settings.tags),
             "complete": False,
             "end_reason": None,
             "start_wall_time": wall,
