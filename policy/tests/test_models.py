@@ -77,6 +77,7 @@ def test_spatial_softmax_finds_the_bright_spot() -> None:
     ss = SpatialSoftmax(1, 1)
     with torch.no_grad():
         ss.keypoints.weight.fill_(1.0)
+        assert ss.keypoints.bias is not None
         ss.keypoints.bias.zero_()
     x = torch.zeros(2, 1, 9, 11)
     x[0, 0, 0, 10] = 50.0  # top right
