@@ -57,6 +57,11 @@ def add_run_parser(sub: Any) -> None:
     )
     p.add_argument("--camera", action="append", default=[], metavar="NAME=SPEC", help="one per camera the policy uses")
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    add_runner_args(p, log_help="JSON-lines log of chunks, stalls and the stop")
+
+
+def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
+    """The policy and runner flags, shared by `run` and `dagger`."""
     p.add_argument("--control-hz", type=float, default=50.0)
     p.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps (diffusion policies)")
     p.add_argument("--max-state-age", type=float, default=0.1, help="s; an older JOINT_STATE stops the hand")
@@ -64,7 +69,7 @@ def add_run_parser(sub: Any) -> None:
     p.add_argument("--raw-weights", action="store_true", help="the raw weights, not the EMA ones")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    p.add_argument("--log", default=None, help="JSON-lines log of chunks, stalls and the stop")
+    p.add_argument("--log", default=None, help=log_help)
 
 
 def runner_config(args: argparse.Namespace) -> RunnerConfig:

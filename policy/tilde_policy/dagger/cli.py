@@ -23,7 +23,7 @@ from typing import Any
 from rich.console import Console
 from rich.live import Live
 
-from tilde_policy.cli_run import open_cameras, parse_camera_specs, runner_config
+from tilde_policy.cli_run import add_runner_args, open_cameras, parse_camera_specs, runner_config
 from tilde_policy.dagger.dataset import build_corrections
 from tilde_policy.dagger.display import status_view
 from tilde_policy.dagger.session import DaggerConfig, DaggerSession, DaggerStatus
@@ -53,14 +53,7 @@ def add_dagger_parser(sub: Any) -> None:
     p.add_argument("--gesture-joint", type=int, default=None, help="also take over / give back by this joint's slider")
     p.add_argument("--gesture-mm", type=float, default=19.5, help="the gesture: slider at or past this, mm")
     p.add_argument("--gesture-hold", type=float, default=1.0, help="the gesture: held this long, s")
-    p.add_argument("--control-hz", type=float, default=50.0)
-    p.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps (diffusion policies)")
-    p.add_argument("--max-state-age", type=float, default=0.1, help="s; an older JOINT_STATE stops the hand")
-    p.add_argument("--max-frame-age", type=float, default=0.25, help="s; an older camera frame stops the hand")
-    p.add_argument("--raw-weights", action="store_true", help="the raw weights, not the EMA ones")
-    p.add_argument("--device", default="cpu")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    p.add_argument("--log", default=None, help="the runner's JSON-lines log (appended per policy segment)")
+    add_runner_args(p, log_help="the runner's JSON-lines log (appended per policy segment)")
     p.add_argument("--build", default=None, metavar="OUT.zarr", help="then build the corrections' replay buffer")
     p.add_argument("--like", default=None, metavar="DEMOS.zarr", help="--build at the demos' rate and frame size")
 

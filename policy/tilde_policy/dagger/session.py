@@ -50,18 +50,15 @@ from tilde_sdk.errors import DisconnectedError, TildeError
 from tilde_sdk.recorder import EpisodeRecorder, EpisodeSettings, EpisodeSources, WriterConfig, discard_episode
 from tilde_sdk.recorder.episode_format import (
     ACTIONS,
-    DATASET_FILE,
     JOINT_STATE,
     META_FILE,
     SLIDERS,
     camera_stream,
-    episode_index,
     episode_name,
-    list_episode_dirs,
 )
-from tilde_sdk.recorder.metadata import board_meta, manifest, resume_mismatches
-from tilde_sdk.recorder.records import read_json, write_json_atomic
-from tilde_sdk.recorder.session import ResumeMismatchError
+from tilde_sdk.recorder.metadata import board_meta, manifest
+from tilde_sdk.recorder.records import write_json_atomic
+from tilde_sdk.recorder.session import open_root
 from tilde_sdk.recorder.sources import FrameLike
 from tilde_sdk.telehand import TeleHand
 from tilde_sdk.twin import (
@@ -328,19 +325,8 @@ class DaggerSession:
         cfg = self.config
         boards = {"deltahand": board_meta(self.hand), "telehand": board_meta(self.tele)}
         wanted = manifest(cfg.task, boards, [c.name for c in self.cameras]) | {"tags": list(cfg.tags)}
-        path = cfg.root / DATASET_FILE
-        if path.exists():  # DAgger rounds add to the same corrections folder
-            problems = resume_mismatches(read_json(path), wanted)
-            if problems:
-                raise ResumeMismatchError(f"cannot add corrections to {cfg.root}: " + "; ".join(problems))
-        else:
-            if cfg.root.exists() and any(cfg.root.iterdir()):
-                raise FileExistsError(f"{cfg.root} is not empty and holds no {DATASET_FILE}")
-            cfg.root.mkdir(parents=True, exist_ok=True)
-            write_json_atomic(path, wanted | {"created_wall_time": time.time()})
-        dirs = list_episode_dirs(cfg.root)
-        last = episode_index(dirs[-1]) if dirs else None
-        self.next_index = 0 if last is None else last + 1
+        # DAgger rounds add to the same corrections folder.
+        self.next_index = open_root(cfg.root, wanted, resume=True, what="add corrections to")
 
     def _settings(self) -> EpisodeSettings:
         """Asked after engage: relaying changes the TeleHand's stream rate."""

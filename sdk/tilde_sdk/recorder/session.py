@@ -56,6 +56,28 @@ class ResumeMismatchError(TildeError, ValueError):
     """The folder holds a recording this session cannot continue."""
 
 
+def open_root(root: Path, wanted: Mapping[str, Any], *, resume: bool, what: str = "resume into") -> int:
+    """Makes `root` a recording folder described by `wanted` (its dataset.json), or checks that
+    the one there matches when `resume`; returns the next episode index."""
+    path = root / DATASET_FILE
+    if path.exists():
+        if not resume:
+            raise FileExistsError(
+                f"{root} already holds a recording ({len(_episode_dirs(root))} episodes); resume to continue it"
+            )
+        problems = resume_mismatches(read_json(path), wanted)
+        if problems:
+            raise ResumeMismatchError(f"cannot {what} {root}: " + "; ".join(problems))
+    else:
+        if root.exists() and any(root.iterdir()):
+            raise FileExistsError(f"{root} is not empty and holds no {DATASET_FILE}")
+        root.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(path, dict(wanted) | {"created_wall_time": time.time()})
+    dirs = _episode_dirs(root)
+    last = episode_index(dirs[-1]) if dirs else None
+    return 0 if last is None else last + 1
+
+
 @dataclass(frozen=True)
 class SessionConfig:
     root: Path
@@ -182,24 +204,7 @@ class RecordingSession:
         cfg = self.config
         boards = {role: board_meta(d) for role, d in self.sources.devices().items()}
         wanted = manifest(cfg.task, boards, [c.name for c in self.sources.cameras])
-        path = cfg.root / DATASET_FILE
-        if path.exists():
-            if not cfg.resume:
-                raise FileExistsError(
-                    f"{cfg.root} already holds a recording ({len(_episode_dirs(cfg.root))} episodes); "
-                    "resume to continue it"
-                )
-            problems = resume_mismatches(read_json(path), wanted)
-            if problems:
-                raise ResumeMismatchError(f"cannot resume into {cfg.root}: " + "; ".join(problems))
-        else:
-            if cfg.root.exists() and any(cfg.root.iterdir()):
-                raise FileExistsError(f"{cfg.root} is not empty and holds no {DATASET_FILE}")
-            cfg.root.mkdir(parents=True, exist_ok=True)
-            write_json_atomic(path, wanted | {"created_wall_time": time.time()})
-        dirs = _episode_dirs(cfg.root)
-        last = episode_index(dirs[-1]) if dirs else None
-        self.next_index = 0 if last is None else last + 1
+        self.next_index = open_root(cfg.root, wanted, resume=cfg.resume)
         self._episode_settings = self._settings()  # asks the boards their rates once, not per episode
 
     def _settings(self) -> EpisodeSettings:
