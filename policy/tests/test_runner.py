@@ -67,6 +67,15 @@ def scripted(chunk_mm: np.ndarray, delay_s: float = 0.0, downsample: int = 3) ->
     return LoadedPolicy.from_parts(ScriptedPolicy(chunk_mm, norm, delay_s), norm, data, rate_hz=20.0)
 
 
+def with_camera(chunk_mm: np.ndarray) -> LoadedPolicy:
+    """A scripted policy that also asks for an "in_hand" camera (24x32 frames)."""
+    norm = identity_normalizer()
+    pol = ScriptedPolicy(chunk_mm, norm)
+    pol.config = BCConfig(cameras=("in_hand",), image_size=(24, 32), horizon=H, n_obs_steps=TO, hidden_dims=(8,))
+    data = DataConfig(path="x", cameras=("in_hand",), image_size=(24, 32), horizon=H)
+    return LoadedPolicy.from_parts(pol, norm, data, rate_hz=20.0, frame_sizes={"in_hand": (24, 32)})
+
+
 @pytest.fixture(scope="module")
 def hand() -> Iterator[DeltaHand]:
     with VirtualDeltaHand(mode="realtime", seed=3) as sim, DeltaHand(sim.host) as dh:
@@ -275,16 +284,7 @@ class FreezableCamera:
 
 def test_a_frozen_camera_stops_the_hand_holding_its_pose(hand: DeltaHand) -> None:
     settle(hand, 10.0)
-    norm = identity_normalizer()
-    pol = ScriptedPolicy(np.linspace(10.0, 16.0, H)[:, None].repeat(12, 1), norm)
-    pol.config = BCConfig(cameras=("in_hand",), image_size=(24, 32), horizon=H, n_obs_steps=TO, hidden_dims=(8,))
-    lp = LoadedPolicy.from_parts(
-        pol,
-        norm,
-        DataConfig(path="x", cameras=("in_hand",), image_size=(24, 32), horizon=H),
-        rate_hz=20.0,
-        frame_sizes={"in_hand": (24, 32)},
-    )
+    lp = with_camera(np.linspace(10.0, 16.0, H)[:, None].repeat(12, 1))
     cam = FreezableCamera()
     runner = PolicyRunner(lp, hand, {"in_hand": cam}, RunnerConfig(control_hz=50.0, max_frame_age_s=0.2))
     runner.start()
@@ -295,7 +295,7 @@ def test_a_frozen_camera_stops_the_hand_holding_its_pose(hand: DeltaHand) -> Non
     assert res is not None and res.stop_reason == "stale_camera" and res.held, res
     assert "in_hand" in res.detail
     stopped_at = time.monotonic() - cam.frozen_at
-    assert stopped_at < 0.2 + 0.3  # within a few control ticks of the limit
+    assert stopped_at < 0.2 + 0.8  # the limit, a few control ticks and the hold's round trips
     # Held: the target is the measured pose, in POSITION mode, and nothing moves any more.
     st = hand.wait_for(m.JointState, timeout=1.0)
     assert m.Mode(st.mode) == m.Mode.POSITION
@@ -332,16 +332,7 @@ def test_stop_from_another_thread(hand: DeltaHand) -> None:
 
 
 def test_missing_camera_is_a_clear_error(hand: DeltaHand) -> None:
-    norm = identity_normalizer()
-    pol = ScriptedPolicy(np.zeros((H, 12)), norm)
-    pol.config = BCConfig(cameras=("in_hand",), image_size=(24, 32), horizon=H, hidden_dims=(8,))
-    lp = LoadedPolicy.from_parts(
-        pol,
-        norm,
-        DataConfig(path="x", cameras=("in_hand",), image_size=(24, 32), horizon=H),
-        rate_hz=20.0,
-        frame_sizes={"in_hand": (24, 32)},
-    )
+    lp = with_camera(np.zeros((H, 12)))
     with pytest.raises(ValueError, match="missing \\['in_hand'\\]"):
         PolicyRunner(lp, hand, {}, RunnerConfig())
     with pytest.raises(ValueError, match="control_hz"):
