@@ -1,0 +1,48 @@
+"""The CI smoke version of the world main job (tilde_policy.world_demo): 1 demonstration through the
+virtual rig and twin mode, 1 training step, 1 closed-loop evaluation episode; every stage's artefact
+is checked (the figures of a real run are in docs, not asserted here)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import av
+import numpy as np
+
+from tilde_policy.world_demo import DemoConfig, run_demo
+from tilde_sdk.dataset import ReplayBuffer
+from tilde_sdk.recorder import load_episode
+
+
+def test_world_demo_smoke(tmp_path: Path) -> None:
+    cfg = DemoConfig(n_demos=1, train_steps=1, n_eval=1, episode_time_s=3.0, reset_time_s=0.5, eval_time_s=1.5,
+                     n_videos=1)  # fmt: skip
+    res = run_demo(tmp_path / "out", cfg)
+
+    # 1 demonstration, recorded complete, with the world's camera
+    assert len(res.recorded) == 1 and len(res.expert_success) == 1
+    with load_episode(res.recorded[0]) as ep:
+        assert ep.meta.get("complete", True)
+        streams = ep.meta.get("rates", {}).get("streams", {})
+        assert {"joint_state", "sliders", "cam_in_hand"} <= set(streams)
+
+    # the dataset: 20 Hz steps with in-hand images from the world (not blank)
+    assert res.dataset is not None and res.dataset_steps > 0
+    rb = ReplayBuffer(res.dataset)
+    assert rb.n_episodes == 1
+    img_key = next(k for k in sorted(rb.keys()) if "in_hand" in k)
+    imgs = np.asarray(rb[img_key])
+    assert imgs.shape[1:3] == cfg.image_size or imgs.shape[-2:] == cfg.image_size
+    assert imgs.std() > 5.0  # a rendered scene, not a constant frame
+
+    # a checkpoint, an evaluation with a success boolean, a readable mp4 and a plot
+    assert res.checkpoint is not None and res.checkpoint.exists()
+    assert len(res.evaluation) == 1 and isinstance(res.evaluation[0].success, bool)
+    assert res.video is not None
+    with av.open(str(res.video)) as c:
+        n = sum(1 for _ in c.decode(video=0))
+    assert n > 5
+    assert res.plot is not None and res.plot.stat().st_size > 1000
+    summary = json.loads((res.out / "summary.json").read_text())
+    assert 0.0 <= summary["success_rate"] <= 1.0

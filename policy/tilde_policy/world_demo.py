@@ -1,0 +1,637 @@
+"""The main job in the simulated world: Block Slide from scripted demonstrations to a closed-loop policy.
+
+1. bring up the virtual rig (the real TeleHand image in simavr, twin UART, virtual DeltaHand) and the
+   MuJoCo world, which follows the DeltaHand's measured joints in a background thread (50 Hz);
+2. record N demonstrations: a scripted expert (tilde_sdk.sim.world.experts) moves the TeleHand's
+   sliders, twin mode carries the motion to the DeltaHand, the recorder takes sliders, targets, joint
+   states and the world's in-hand camera; each episode resets the world with its own seed;
+3. build the dataset (zarr replay buffer, 20 Hz, small images) and train a compact diffusion policy;
+4. evaluate K closed-loop episodes through the policy runner (twin disengaged, POSITION mode), success
+   by the task's check at the end of each episode (`world.task.success()` after `eval_time_s`);
+5. print the success rate; write plots and an mp4 of a few evaluation episodes to the output folder.
+
+    python -m tilde_policy.world_demo [--demos 40] [--train-steps 1500] [--eval 20] [--out build/world_demo]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import numpy.typing as npt
+import torch
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from torch.utils.data import Dataset
+
+from tilde_policy.config.configuration_data import DataConfig
+from tilde_policy.config.configuration_models import DiffusionConfig
+from tilde_policy.config.configuration_runner import RunnerConfig
+from tilde_policy.config.configuration_train import TrainConfig
+from tilde_policy.data import make_datasets
+from tilde_policy.models import make_policy
+from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
+from tilde_policy.train import seed_everything, train
+from tilde_sdk.camera import Camera
+from tilde_sdk.camera.synthetic import SyntheticCamera
+from tilde_sdk.dataset import BuildConfig, ReplayBuffer, build_replay_buffer
+from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.protocol import messages as m
+from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus
+from tilde_sdk.sim.process import REPO_ROOT
+from tilde_sdk.sim.rig import VirtualRig
+from tilde_sdk.sim.world import BlockSlide, InHandCamera, World, hand_camera
+from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints
+from tilde_sdk.telehand import TeleHand
+from tilde_sdk.twin import engage
+
+if TYPE_CHECKING:  # at run time mujoco comes after tilde_sdk.sim.world, which picks its headless GL backend
+    import mujoco
+
+F64 = npt.NDArray[np.float64]
+CAMERA = "in_hand"
+DEMO_SEED, EVAL_SEED = 0, 100_000  # evaluation resets never seen in the demonstrations
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """The pipeline's sizes. The defaults are the full run; the CI smoke test shrinks them."""
+
+    n_demos: int = 40
+    train_steps: int = 1500
+    n_eval: int = 20
+    episode_time_s: float = 9.0
+    reset_time_s: float = 1.5
+    eval_time_s: float = 9.0
+    image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1.5 mm per px at the table
+    batch_size: int = 32
+    lr: float = 1e-3
+    n_videos: int = 3  # evaluation episodes written to the mp4
+    # Draw the goal disc on top of the block's height too: the 4 mm disc lies 12-20 mm from a block whose
+    # half-diagonal is 21 mm, so the block often hides it from the top-down camera, and a policy that
+    # sees only the camera and the joints cannot know where to push (measured: 1/20 without the marker).
+    goal_marker: bool = True
+    keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
+    seed: int = 0
+    # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
+    horizon: int = 16
+    n_obs_steps: int = 2
+    n_action_steps: int = 8
+    downsample: int = 2
+    encoder_width: int = 8
+    num_keypoints: int = 16
+    down_dims: tuple[int, ...] = (16, 32, 64)  # the U-Net dominates the step time: ~4 steps/s on 2 cores
+    num_inference_steps: int = 10
+
+
+@dataclass
+class EvalEpisode:
+    seed: int
+    success: bool
+    first_success_s: float | None  # first time the task's check passed within the episode
+    distance_mm: float  # block centre to goal at the end
+    stop_reason: str
+
+
+@dataclass
+class DemoResult:
+    out: Path
+    recorded: list[Path] = field(default_factory=list)
+    dataset: Path | None = None
+    dataset_steps: int = 0
+    checkpoint: Path | None = None
+    final_loss: float = float("nan")
+    evaluation: list[EvalEpisode] = field(default_factory=list)
+    expert_success: list[bool] = field(default_factory=list)
+    video: Path | None = None
+    plot: Path | None = None
+    times_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success_rate(self) -> float:
+        return sum(e.success for e in self.evaluation) / max(1, len(self.evaluation))
+
+
+class GoalMarkedCamera(InHandCamera):
+    """The in-hand camera with the Block Slide goal also drawn as a flat disc just above the block's
+    top (an overlay, not in the physics): the camera sees it even when the block covers the real one."""
+
+    def _add_legs(self, scene: mujoco.MjvScene) -> None:
+        import mujoco
+
+        super()._add_legs(scene)
+        task = self.world.task
+        if not isinstance(task, BlockSlide) or scene.ngeom >= scene.maxgeom:
+            return
+        g = scene.geoms[scene.ngeom]
+        r = task.tolerance_mm * 1e-3
+        pos = np.array([task.goal_mm[0] * 1e-3, task.goal_mm[1] * 1e-3, (task.obj.height_mm + 0.5) * 1e-3])
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([r, r, 2e-4]), pos, np.eye(3).ravel(),
+                            GOAL_RGBA)  # fmt: skip
+        scene.ngeom += 1
+
+
+GOAL_RGBA = np.array([0.9, 0.1, 0.9, 1.0], dtype=np.float32)  # magenta: unlike any fingertip or object
+
+
+def world_camera(world: World, goal_marker: bool, fps: float = 30.0) -> SyntheticCamera:
+    """The world's in-hand camera as an SDK camera, with or without the goal overlay."""
+    if not goal_marker:
+        return hand_camera(world, fps=fps, name=CAMERA)
+    local = threading.local()
+
+    def render(_t: float) -> npt.NDArray[np.uint8]:
+        cam: GoalMarkedCamera | None = getattr(local, "cam", None)
+        if cam is None:
+            cam = local.cam = GoalMarkedCamera(world)
+        return cam.render()
+
+    return SyntheticCamera(render, name=CAMERA, fps=fps)
+
+
+class WorldFollower:
+    """The world following the hand's measured joints in its own thread, paced to the wall clock.
+    `on_step` (optional) runs after every step, under the world's lock (success checks)."""
+
+    def __init__(self, world: World, hand: DeltaHand, rate_hz: float = 50.0) -> None:
+        self.world, self.hand, self.dt = world, hand, 1.0 / rate_hz
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="world-follow", daemon=True)
+        self.on_step: Callable[[], None] | None = None
+        self.error: BaseException | None = None
+
+    def __enter__(self) -> WorldFollower:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+    def _run(self) -> None:
+        next_t = time.monotonic()
+        try:
+            while not self._stop.is_set():
+                with self.world.lock:
+                    self.world.follow(self.hand, self.dt)
+                    if self.on_step is not None:
+                        self.on_step()
+                next_t += self.dt
+                lag = next_t - time.monotonic()
+                if lag > 0:
+                    time.sleep(lag)
+                else:  # behind (a loaded machine): do not try to catch up in a burst
+                    next_t = time.monotonic()
+        except BaseException as exc:  # surface to the main thread rather than die silently
+            self.error = exc
+
+
+# ---- stage 2: demonstrations ------------------------------------------------------------------------
+def record_demos(
+    rig: VirtualRig,
+    tele: TeleHand,
+    hand: DeltaHand,
+    world: World,
+    cam: Camera,
+    root: Path,
+    cfg: DemoConfig,
+    con: Console,
+) -> tuple[SessionResult, list[bool]]:
+    """N episodes through the real pipeline; returns the session's result and the expert's success per
+    episode (the task's check when each episode ends)."""
+    rest = rest_joints()
+    expert_ok: list[bool] = []
+    state: dict[str, Any] = {}
+    session_cfg = SessionConfig(
+        root=root,
+        task="block_slide: push the block into the green disc",
+        num_episodes=cfg.n_demos,
+        episode_time_s=cfg.episode_time_s,
+        reset_time_s=cfg.reset_time_s,
+        rig={"rig": "virtual", "teleop": "direct twin", "world": "mujoco block_slide", "expert": "BlockSlideExpert"},
+        calibration=tele.calibration().to_dict(),
+    )
+    columns = (
+        TextColumn("      {task.description:<24}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=con) as bar:
+        task = bar.add_task("demonstrations", total=cfg.n_demos, info="")
+
+        def show(s: SessionStatus) -> None:
+            if s.event == "started":
+                rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + s.episode_index)
+                world.reset(rng, joints_mm=rest)
+                expert = BlockSlideExpert(world, rng, start_joints_mm=rest)
+                state["expert"] = expert
+                rig.operator.play(expert.pose)
+            elif s.event == "saved" or (s.event == "reset" and "expert" in state):
+                if "expert" in state:
+                    expert_ok.append(world.success())
+                    del state["expert"]
+                rig.operator.play(lambda _t: [float(v) for v in rest])
+            ok = sum(expert_ok)
+            info = f"expert ok {ok}/{len(expert_ok)}  {s.phase}"
+            bar.update(task, completed=s.saved, info=info, description=f"episode {s.episode_index}")
+            if s.event == "warning":
+                bar.console.print(f"      [yellow]{s.message}")
+
+        result = RecordingSession(session_cfg, deltahand=hand, telehand=tele, cameras=[cam], on_status=show).run()
+        bar.update(task, completed=len(result.saved))
+    return result, expert_ok
+
+
+def _successful(recorded: list[Path], ok: list[bool], out: Path, keep_failed: bool) -> Path:
+    """The folder to build the dataset from: every recording, or (filtered behaviour cloning) only those
+    whose episode ended in success, linked into out/train_recordings (the recordings stay as they are)."""
+    if keep_failed or len(ok) != len(recorded) or all(ok) or not any(ok):
+        return recorded[0].parent
+    root = out / "train_recordings"
+    root.mkdir()
+    for path, good in zip(recorded, ok, strict=True):
+        if good:
+            (root / path.name).symlink_to(path.resolve(), target_is_directory=True)
+    return root
+
+
+def _measured(hand: DeltaHand, default: F64) -> F64:
+    st = hand.latest(m.JointState)
+    return default if st is None else np.asarray(st.position_um, dtype=np.float64) / 1000.0
+
+
+# ---- stage 3: training --------------------------------------------------------------------------------
+class InMemoryWindows(Dataset[dict[str, Any]]):
+    """Every training window computed once (no random augmentation): training then costs the model's
+    compute only, not zarr reads per item."""
+
+    def __init__(self, ds: Dataset[dict[str, Any]], n: int) -> None:
+        self.items = [ds[i] for i in range(n)]
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:
+        return self.items[i]
+
+
+def policy_configs(buffer: Path, cfg: DemoConfig) -> tuple[DiffusionConfig, DataConfig]:
+    """The compact DP with the in-hand camera. No crop or rotation augmentation: they move the block
+    and the goal disc in the image, i.e. change the answer."""
+    policy = DiffusionConfig(
+        cameras=(CAMERA,),
+        image_size=cfg.image_size,
+        horizon=cfg.horizon,
+        n_obs_steps=cfg.n_obs_steps,
+        n_action_steps=cfg.n_action_steps,
+        encoder_width=cfg.encoder_width,
+        num_keypoints=cfg.num_keypoints,
+        down_dims=cfg.down_dims,
+        num_inference_steps=cfg.num_inference_steps,
+        prediction_type="sample",
+    )
+    data = DataConfig(
+        path=buffer,
+        cameras=(CAMERA,),
+        n_obs_steps=cfg.n_obs_steps,
+        horizon=cfg.horizon,
+        n_action_steps=cfg.n_action_steps,
+        downsample=cfg.downsample,
+        val_fraction=0.0,
+        image_size=cfg.image_size,
+        random_crop=False,
+        rotation_deg=0.0,
+        joint_noise_mm=0.0,
+    )
+    return policy, data
+
+
+def train_policy(
+    buffer: Path, out_dir: Path, cfg: DemoConfig, progress: bool = True
+) -> tuple[Path, list[tuple[int, float]]]:
+    """Train the compact DP on `buffer`; returns (last checkpoint, the (step, loss) log)."""
+    policy_cfg, data_cfg = policy_configs(buffer, cfg)
+    seed_everything(cfg.seed)
+    train_ds, _, normalizer = make_datasets(data_cfg)
+    windows = InMemoryWindows(train_ds, len(train_ds))
+    policy = make_policy(policy_cfg)
+    tcfg = TrainConfig(
+        steps=cfg.train_steps,
+        batch_size=min(cfg.batch_size, len(windows)),
+        lr=cfg.lr,
+        warmup_steps=min(50, cfg.train_steps // 10),
+        seed=cfg.seed,
+        val_every=cfg.train_steps,
+        checkpoint_every=cfg.train_steps,
+        out_dir=str(out_dir),
+        log_every=max(1, cfg.train_steps // 20),
+    )
+    result = train(
+        policy, windows, tcfg, normalizer=normalizer, data_config=data_cfg, policy_type="dp", progress=progress
+    )
+    if result.last_checkpoint is None:
+        raise RuntimeError("training wrote no checkpoint")
+    return Path(result.last_checkpoint), [(int(a), float(b)) for a, b in result.train_losses]
+
+
+# ---- stage 4: closed-loop evaluation ----------------------------------------------------------------
+def _warm_up(lp: LoadedPolicy) -> None:
+    """One inference on dummy input: the first episode should not pay torch's start-up."""
+    c = lp.policy.config
+    obs: dict[str, torch.Tensor] = {"state": torch.zeros(1, c.n_obs_steps, c.state_dim)}
+    for cam in c.cameras:
+        obs["img_" + cam] = torch.zeros(1, c.n_obs_steps, 3, *c.image_size)
+    with torch.no_grad():
+        lp.policy.predict_action(obs)
+
+
+def move_to_rest(hand: DeltaHand, rest: F64, timeout_s: float = 3.0, tol_mm: float = 0.3) -> None:
+    """POSITION-mode targets to the rest pose; returns once the measured joints are there."""
+    hand.set_targets(rest)
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        got = _measured(hand, rest + 100.0)
+        if float(np.max(np.abs(got - rest))) <= tol_mm:
+            return
+        time.sleep(0.02)
+
+
+@contextmanager
+def _frames_grabbed(cam: Camera, frames: list[npt.NDArray[np.uint8]], fps: float, on: bool) -> Iterator[None]:
+    """Collect the camera's newest frame at `fps` in a thread while the block runs (when `on`)."""
+    stop = threading.Event()
+
+    def grab() -> None:
+        while not stop.wait(1.0 / fps):
+            f = cam.latest()
+            if f is not None:
+                frames.append(np.asarray(f.image).copy())
+
+    th = threading.Thread(target=grab, daemon=True)
+    if on:
+        th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        if on:
+            th.join(1.0)
+
+
+def evaluate(
+    lp: LoadedPolicy,
+    hand: DeltaHand,
+    world: World,
+    follower: WorldFollower,
+    cam: Camera,
+    cfg: DemoConfig,
+    con: Console,
+    video_frames: list[list[npt.NDArray[np.uint8]]],
+) -> list[EvalEpisode]:
+    """K episodes: rest pose, a new world reset, the policy closed-loop for eval_time_s; success is the
+    task's check at the end (first_success_s also notes when it first held)."""
+    _warm_up(lp)
+    rest = rest_joints()
+    out: list[EvalEpisode] = []
+    columns = (
+        TextColumn("      {task.description:<24}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=con) as bar:
+        task = bar.add_task("evaluation", total=cfg.n_eval, info="")
+        for k in range(cfg.n_eval):
+            seed = EVAL_SEED + cfg.seed * 1000 + k
+            move_to_rest(hand, rest, timeout_s=6.0)
+            # Tips placed at rest, not at the measured joints: a hand still on its way back (a slow,
+            # loaded machine) must not make the reset put a tip inside the block.
+            world.reset(np.random.default_rng(seed), joints_mm=rest)
+            first: list[float] = []
+            t0 = world.time
+
+            def check(t0: float = t0, first: list[float] = first) -> None:
+                if not first and world.success():
+                    first.append(world.time - t0)
+
+            follower.on_step = check
+            time.sleep(0.15)  # a few camera frames of the new scene before the first observation
+            frames: list[npt.NDArray[np.uint8]] = []
+            with _frames_grabbed(cam, frames, 15.0, k < cfg.n_videos):
+                runner = PolicyRunner(lp, hand, {CAMERA: cam}, RunnerConfig(control_hz=50.0, seed=cfg.seed + k))
+                res = runner.run(duration_s=cfg.eval_time_s)
+            follower.on_step = None
+            with world.lock:
+                ok = world.success()
+                dist = world.task.info()["distance_mm"] if world.task is not None else float("nan")
+            if frames:
+                video_frames.append(frames)
+            out.append(EvalEpisode(seed, bool(ok), first[0] if first else None, dist, res.stop_reason))
+            n_ok = sum(e.success for e in out)
+            bar.update(task, advance=1, info=f"success {n_ok}/{len(out)}  last {dist:.1f} mm")
+    return out
+
+
+# ---- stage 5: figures ----------------------------------------------------------------------------------
+def write_video(episodes: list[list[npt.NDArray[np.uint8]]], path: Path, fps: float = 15.0) -> Path:
+    """The evaluation episodes' in-hand frames, one after another, as an H.264 mp4 (PyAV)."""
+    import av
+
+    frames = [f for ep in episodes for f in ep]
+    if not frames:
+        raise ValueError("no frames to write")
+    h, w = frames[0].shape[:2]
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream("libx264", rate=int(fps))
+        stream.width, stream.height = w - w % 2, h - h % 2
+        stream.pix_fmt = "yuv420p"
+        for f in frames:
+            frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(f[: stream.height, : stream.width]), format="rgb24")
+            for packet in stream.encode(frame):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return path
+
+
+def write_plot(result: DemoResult, losses: list[tuple[int, float]], path: Path) -> Path:
+    """Training loss, final distance per evaluation episode (tolerance line), time to first success."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(14, 4))
+    if losses:
+        s, v = zip(*losses, strict=True)
+        ax[0].plot(s, v)
+        ax[0].set_yscale("log")
+    ax[0].set(title="training loss", xlabel="step")
+    ev = result.evaluation
+    colors = ["tab:green" if e.success else "tab:red" for e in ev]
+    ax[1].bar(range(len(ev)), [e.distance_mm for e in ev], color=colors)
+    ax[1].axhline(4.0, color="k", ls="--", lw=1, label="tolerance 4 mm")
+    ax[1].set(title=f"evaluation: success {result.success_rate:.0%} ({len(ev)} episodes)", xlabel="episode",
+              ylabel="block to goal at the end (mm)")  # fmt: skip
+    ax[1].legend()
+    firsts = [e.first_success_s for e in ev if e.first_success_s is not None]
+    ax[2].hist(firsts, bins=10)
+    ax[2].set(title="time to first success", xlabel="s")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+# ---- the pipeline ----------------------------------------------------------------------------------------
+def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = None) -> DemoResult:
+    """The whole main job; every stage's artefact lands under `out` (removed first)."""
+    cfg = cfg if cfg is not None else DemoConfig()
+    con = con if con is not None else Console(highlight=False)
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    res = DemoResult(out)
+    losses: list[tuple[int, float]] = []
+    t_all = time.perf_counter()
+    rest = rest_joints()
+
+    con.print("[bold][1/5][/] virtual rig (simavr TeleHand ⇄ twin UART ⇄ virtual DeltaHand) and the MuJoCo world")
+    t = time.perf_counter()
+    world = World(BlockSlide())
+    with (
+        VirtualRig(workdir=out / "rig") as rig,
+        TeleHand(rig.telehand_port) as tele,
+        DeltaHand(rig.deltahand_port) as hand,
+        WorldFollower(world, hand) as follower,
+        world_camera(world, cfg.goal_marker) as cam,
+    ):
+        cam.wait_first(10.0)
+        # Engage needs the sliders near the DeltaHand's pose; then the sliders glide to the rest pose.
+        start = _measured(hand, rest)
+        rig.operator.play(lambda _t: [float(v) for v in start])
+        time.sleep(0.2)
+        engaged = engage(tele, hand, "direct")
+        rig.operator.play(lambda t: [float(v) for v in start + min(1.0, t / 1.0) * (rest - start)])
+        time.sleep(1.6)
+        res.times_s["bring_up"] = time.perf_counter() - t
+        con.print(f"      engaged in {engaged.report.ramp_s:.2f} s; world follows at 50 Hz, camera 30 fps")
+
+        con.print(
+            f"[bold][2/5][/] recording {cfg.n_demos} demonstrations ({cfg.episode_time_s:g} s each) via twin mode"
+        )
+        t = time.perf_counter()
+        session, res.expert_success = record_demos(rig, tele, hand, world, cam, out / "recordings", cfg, con)
+        res.recorded = list(session.saved)
+        res.times_s["record"] = time.perf_counter() - t
+        if follower.error is not None:
+            raise RuntimeError(f"the world thread died: {follower.error!r}")
+        con.print(
+            f"      {len(res.recorded)} saved ({session.stopped_by}); expert success "
+            f"{sum(res.expert_success)}/{len(res.expert_success)}"
+        )
+        if not res.recorded:
+            raise RuntimeError(f"no demonstration saved ({session.stopped_by}: {session.error})")
+
+        con.print(
+            f"[bold][3/5][/] dataset at 20 Hz ({cfg.image_size[0]}x{cfg.image_size[1]} images), compact DP training"
+        )
+        t = time.perf_counter()
+        train_root = _successful(res.recorded, res.expert_success, out, cfg.keep_failed)
+        built = build_replay_buffer(
+            train_root, out / "dataset.zarr", BuildConfig(rate_hz=20.0, image_size=cfg.image_size)
+        )
+        res.dataset, res.dataset_steps = built.path, built.steps
+        rb = ReplayBuffer(built.path)
+        con.print(
+            f"      {rb.n_episodes} episodes ({'all' if train_root == out / 'recordings' else 'the successful'} "
+            f"demonstrations), {built.steps} steps; keys {', '.join(sorted(rb.keys()))}"
+        )
+        res.times_s["dataset"] = time.perf_counter() - t
+        t = time.perf_counter()
+        ckpt, losses = train_policy(built.path, out / "train", cfg)
+        res.checkpoint = ckpt
+        res.final_loss = losses[-1][1] if losses else float("nan")
+        res.times_s["train"] = time.perf_counter() - t
+        con.print(
+            f"      {cfg.train_steps} steps in {res.times_s['train']:.0f} s, final loss {res.final_loss:.4f}; {ckpt}"
+        )
+
+        con.print(
+            f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner"
+        )
+        t = time.perf_counter()
+        engaged.stop()
+        hand.position_mode()
+        rig.operator.pause()
+        lp = load_policy(ckpt)
+        videos: list[list[npt.NDArray[np.uint8]]] = []
+        res.evaluation = evaluate(lp, hand, world, follower, cam, cfg, con, videos)
+        res.times_s["evaluate"] = time.perf_counter() - t
+
+    con.print("[bold][5/5][/] results")
+    t = time.perf_counter()
+    if videos:
+        res.video = write_video(videos, out / "evaluation.mp4")
+    res.plot = write_plot(res, losses, out / "evaluation.png")
+    res.times_s["figures"] = time.perf_counter() - t
+    res.times_s["total"] = time.perf_counter() - t_all
+    summary = {
+        "config": asdict(cfg),
+        "success_rate": res.success_rate,
+        "evaluation": [asdict(e) for e in res.evaluation],
+        "expert_success": res.expert_success,
+        "dataset_steps": res.dataset_steps,
+        "final_loss": res.final_loss,
+        "times_s": res.times_s,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    n_ok = sum(e.success for e in res.evaluation)
+    con.print(
+        f"      [bold]Block Slide success {res.success_rate:.0%} ({n_ok}/{len(res.evaluation)})[/] with "
+        f"{len(res.recorded)} demonstrations; stage times "
+        + ", ".join(f"{k} {v:.0f} s" for k, v in res.times_s.items())
+    )
+    con.print(f"      {out / 'evaluation.png'}, {res.video or '(no video)'}, {out / 'summary.json'}")
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    d = DemoConfig()
+    ap.add_argument("--demos", type=int, default=d.n_demos)
+    ap.add_argument("--train-steps", type=int, default=d.train_steps)
+    ap.add_argument("--eval", type=int, default=d.n_eval)
+    ap.add_argument("--episode-time", type=float, default=d.episode_time_s)
+    ap.add_argument("--eval-time", type=float, default=d.eval_time_s)
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--out", type=Path, default=REPO_ROOT / "build" / "world_demo")
+    a = ap.parse_args(argv)
+    cfg = DemoConfig(
+        n_demos=a.demos,
+        train_steps=a.train_steps,
+        n_eval=a.eval,
+        episode_time_s=a.episode_time,
+        eval_time_s=a.eval_time,
+        seed=a.seed,
+    )
+    con = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
+    res = run_demo(a.out, cfg, con)
+    return 0 if res.evaluation else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

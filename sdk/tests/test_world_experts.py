@@ -1,0 +1,38 @@
+"""The Block Slide scripted expert (tilde_sdk.sim.world.experts), run in the world without boards:
+joints rate-limited like the DeltaHand's actuators, success by the task's own check."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tilde_sdk.sim.world import BlockSlide, World
+from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints, run_expert_in_world
+
+N_RESETS = 20
+# Measured: 18/20 of these resets (seeds 0-19), 56/60 (93 %) of seeds 0-59, with 8 s episodes; through
+# the virtual rig (twin mode, 9 s episodes) 35/40. The failures are diagonal pushes to goals near the
+# edge of reach, left 4-8 mm short. The bar sits below the measured figure, far above a mover that
+# does not push the block where it should (0 %).
+MIN_SUCCESS = 0.8
+
+
+def test_block_slide_expert_succeeds_on_random_resets() -> None:
+    w = World(BlockSlide())
+    results = [run_expert_in_world(w, np.random.default_rng(s), duration_s=8.0) for s in range(N_RESETS)]
+    rate = sum(ok for ok, _ in results) / N_RESETS
+    modes = {e.mode_name for _, e in results}
+    assert rate >= MIN_SUCCESS, rate
+    assert len(modes) >= 4  # multimodal: several finger choices and hand-overs across resets
+
+
+def test_expert_is_repeatable_and_noisy() -> None:
+    w = World(BlockSlide())
+    rest = rest_joints()
+    w.reset(np.random.default_rng(7), joints_mm=rest)
+    a = BlockSlideExpert(w, np.random.default_rng(1), start_joints_mm=rest)
+    b = BlockSlideExpert(w, np.random.default_rng(1), start_joints_mm=rest)
+    c = BlockSlideExpert(w, np.random.default_rng(2), start_joints_mm=rest)
+    assert a.mode_name == b.mode_name and a.push_z == b.push_z
+    assert (a.push_z, a.push_speed) != (c.push_z, c.push_speed)
+    pose = a.pose(0.0)
+    assert len(pose) == 12 and all(0.0 <= v <= 20.0 for v in pose)

@@ -1,0 +1,492 @@
+"""Scripted experts for the world's tasks: noisy, multimodal demonstrators that plan fingertip paths
+from the task's state and give joint travels (mm), i.e. TeleHand slider poses.
+
+    expert = BlockSlideExpert(world, rng)          # after world.reset(...): reads the block and goal
+    rig.operator.play(expert.pose)                 # the sliders follow; twin mode moves the DeltaHand
+    # or, without boards:  world.set_joints(expert.joints(world.time)); world.step(0.02)
+
+The Block Slide expert pushes the block along the line from its centre to the goal. The hand's reach
+is the hard part: no fingertip can pass over the 20 mm block, and no single finger reaches every push
+(a diagonal push ends beyond the pushing finger's reach), so the expert plans hand-overs.
+
+1. plan: the push (block start to goal, progress 0..1) is covered by segments, each pushed by one
+   configuration: one finger through the block's centre, or two fingers side by side across the push
+   line (any two: neighbours push a face, fingers across the hand take over from the sides). A
+   segment's configuration must line up at its start and push in reach to its end with a margin
+   (PLAN_MARGIN_MM, for a block that turns or drifts); among those that go (nearly) furthest one is
+   drawn at random, so one reset has several demonstrations (multimodal: which finger or pair, where
+   the hand-over falls). Idle fingers park outward, clear of the block's path.
+2. approach: the pushers go to a point a few mm behind the block's face (relative to the goal
+   direction) at push height, below the block's top. Where the straight way would cut through the
+   block they follow its outline round it, on the nearer side, or where both are as near on the
+   side drawn for the episode (the two ways round the block).
+3. push: each tick, the pushers' targets sit `depth` mm inside the face on the line from the block's
+   *current* centre to the goal (closed loop on the world state), moved at a bounded speed. A block
+   that drifts off the line is not dragged back sideways (rubber tips on its face would drag it the
+   wrong way): the pushers back off and line up again (`realigns`).
+4. hand-over: at a segment's end (or when reach stalls the push: a new plan from the block's state,
+   `replans`) the pushers back off along the line and the next segment lines up.
+5. retreat: once the block's centre is within `stop_mm` of the goal, the pushers back off; then hold.
+
+Noise (drawn per episode from the rng): push height, speeds, depth, gap, pair spacing, stop distance,
+start delay, a slow lateral wobble while pushing, the configuration and the way round. Fingertip paths
+are rate-limited in Cartesian space, like an operator's hand, and converted to joints with
+`HandKinematics.ik`; a target out of reach is approached as far as reach allows.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from ...geometry import N_FINGERS
+from ...kinematics import UnreachableError
+from .tasks import BlockSlide
+from .world import World
+
+F64 = npt.NDArray[np.float64]
+# Plans must reach this much further along the push than the nominal push target: the block turns
+# and drifts off the line, so its real path needs slack.
+PLAN_MARGIN_MM = 3.0
+STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see _desired)
+
+
+@dataclass(frozen=True)
+class BlockSlideExpertConfig:
+    """Ranges (lo, hi) are drawn uniformly once per episode. Heights are hand frame z (the table is at
+    -palm height, -64 mm in the reference build; a 20 mm block's top at -44)."""
+
+    push_z_mm: tuple[float, float] = (-46.0, -45.0)  # tip centre 18-19 mm above the table: below the top, most reach
+    approach_speed_mm_s: tuple[float, float] = (30.0, 40.0)
+    push_speed_mm_s: tuple[float, float] = (12.0, 18.0)
+    depth_mm: tuple[float, float] = (2.0, 3.5)  # how far inside the face the push target sits
+    gap_mm: tuple[float, float] = (3.0, 5.0)  # off the face when lined up, before pushing
+    pair_half_spacing_mm: tuple[float, float] = (9.0, 11.0)
+    stop_mm: tuple[float, float] = (0.6, 1.4)  # block centre to goal when the push ends
+    start_delay_s: tuple[float, float] = (0.0, 0.3)
+    wobble_mm: tuple[float, float] = (0.0, 1.0)  # amplitude of the slow lateral wobble while pushing
+    park_out_mm: float = 20.0  # idle fingers: this far outward from their centre...
+    park_z_mm: float = -45.0  # ...at this height (above the push, the tips' bottoms below the top is fine)
+    retreat_mm: float = 8.0
+    retreat_z_mm: float = -46.0
+    align_tol_mm: float = 1.0  # the pushers are "lined up" within this of their approach point
+    realign_mm: float = 2.0  # pushing, the block drifted this far off the line: line up again
+    rest_mm: float = 1.0  # joint travel of the rest pose the episodes start from
+
+
+def rest_joints(config: BlockSlideExpertConfig | None = None) -> F64:
+    """The rest pose (12 joint travels, mm): fingertips near home, above the table and clear of the block."""
+    c = config if config is not None else BlockSlideExpertConfig()
+    return np.full(3 * N_FINGERS, c.rest_mm)
+
+
+@dataclass(frozen=True)
+class PushMode:
+    """Which fingers push and where across the push line: offset (mm) along the line's left normal."""
+
+    fingers: tuple[int, ...]
+    offsets_mm: tuple[float, ...]
+
+    @property
+    def name(self) -> str:
+        kind = "single" if len(self.fingers) == 1 else "pair"
+        return f"{kind}-{'-'.join(str(f) for f in self.fingers)}"
+
+
+class BlockSlideExpert:
+    """The Block Slide demonstrator for one episode. Build it after `world.reset`; call `joints(t)` (or
+    `pose(t)`, the same as a list, for `ScriptedOperator.play`) with time since the episode started.
+    Thread-safe: the operator's thread calls it while the world steps in another."""
+
+    def __init__(
+        self,
+        world: World,
+        rng: np.random.Generator,
+        config: BlockSlideExpertConfig | None = None,
+        start_joints_mm: npt.ArrayLike | None = None,
+    ) -> None:
+        task = world.task
+        if not isinstance(task, BlockSlide):
+            raise TypeError(f"BlockSlideExpert needs a BlockSlide world, got {type(task).__name__}")
+        self.world, self.task = world, task
+        self.kin = world.kinematics
+        self.c = c = config if config is not None else BlockSlideExpertConfig()
+        self.tip_r = world.config.tip.radius_mm
+
+        def u(r: tuple[float, float]) -> float:
+            return float(rng.uniform(*r))
+
+        self.push_z = u(c.push_z_mm)
+        self.approach_speed = u(c.approach_speed_mm_s)
+        self.push_speed = u(c.push_speed_mm_s)
+        self.depth = u(c.depth_mm)
+        self.gap = u(c.gap_mm)
+        self.half_spacing = u(c.pair_half_spacing_mm)
+        self.stop = u(c.stop_mm)
+        self.delay = u(c.start_delay_s)
+        self.wobble = u(c.wobble_mm)
+        self.wobble_hz = float(rng.uniform(0.3, 0.8))
+        self.wobble_phase = float(rng.uniform(0.0, 2.0 * math.pi))
+        self.swing = float(rng.choice([-1.0, 1.0]))  # the approach passes left or right of the straight line
+        self.goal: F64 = task.goal_mm.copy()
+        start = rest_joints(c) if start_joints_mm is None else np.asarray(start_joints_mm, dtype=np.float64)
+        self._cmd: F64 = self.kin.fk(start)  # the commanded fingertips (4, 3), rate-limited
+        self._joints: F64 = start.reshape(3 * N_FINGERS).copy()
+        self.park: F64 = self._park_tips()
+        self.start, _ = self._block()
+        self.dist0 = float(np.linalg.norm(self.goal - self.start))
+        self.d0: F64 = (self.goal - self.start) / max(self.dist0, 1e-9)
+        self._d_push: F64 = self.d0.copy()
+        self._retreat_from: F64 = np.zeros((0, 3))
+        self._rng = rng
+        self._stalled_s = 0.0
+        self._replan = False
+        self.replans = 0
+        self.plan = self._plan(rng)
+        self.segment = 0
+        self.realigns = 0
+        self.phase = "wait"
+        self._t_last: float | None = None
+        self._t_phase = 0.0
+        self._lock = threading.Lock()
+
+    # ---- geometry ---------------------------------------------------------------------------
+    def _block(self) -> tuple[F64, float]:
+        with self.world.lock:
+            pos, yaw, _ = self.task.block_pose()
+        return pos[:2].copy(), yaw
+
+    def _sdf(self, p: F64, centre: F64, yaw: float) -> F64:
+        """2-D signed distance (mm) of points p (..., 2) to the block's outline at `centre`, `yaw`."""
+        obj = self.task.obj
+        rel = p - centre
+        if obj.shape != "box":  # round enough: a disc of the mean of in- and circumradius
+            r = 0.5 * obj.size_mm[0] * (0.5 * (1.0 + math.cos(math.pi / obj.sides)) if obj.shape == "prism" else 1.0)
+            out: F64 = np.linalg.norm(rel, axis=-1) - r
+            return out
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        local = np.stack([cy * rel[..., 0] + sy * rel[..., 1], -sy * rel[..., 0] + cy * rel[..., 1]], -1)
+        q = np.abs(local) - 0.5 * np.array(obj.size_mm[:2])
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
+        res: F64 = outside + np.minimum(np.max(q, axis=-1), 0.0)
+        return res
+
+    def _touch(self, centre: F64, yaw: float, d: F64, offset: float) -> float:
+        """How far behind the centre (along -d, on the line offset along d's left normal) a fingertip
+        just touches the block's side. 0 when the line misses the block."""
+        n = np.array([-d[1], d[0]])
+        s = np.linspace(0.0, 60.0, 121)
+        pts = centre - s[:, None] * d + offset * n
+        clear = self._sdf(pts, centre, yaw) >= self.tip_r
+        if not np.any(clear):
+            return 60.0
+        i = int(np.argmax(clear))  # first clear sample from the centre outward
+        if i == 0:
+            return 0.0
+        lo, hi = float(s[i - 1]), float(s[i])
+        for _ in range(20):  # bisect the crossing to ~0.5 um
+            mid = 0.5 * (lo + hi)
+            if float(self._sdf(centre - mid * d + offset * n, centre, yaw)) >= self.tip_r:
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    def _push_tips(self, mode: PushMode, centre: F64, yaw: float, d: F64, behind: float, lateral: float = 0.0) -> F64:
+        """Pusher tips (k, 3): `behind` mm further back than touching (negative: into the block)."""
+        n = np.array([-d[1], d[0]])
+        out = []
+        for o in mode.offsets_mm:
+            s = self._touch(centre, yaw, d, o + lateral) + behind
+            xy = centre - s * d + (o + lateral) * n
+            out.append((xy[0], xy[1], self.push_z))
+        return np.array(out)
+
+    def _around(self, p: F64, target: F64, centre: F64, yaw: float) -> F64:
+        """The next point (2,) on the way from `p` to `target` that keeps a tip clear of the block:
+        straight when that is clear, else along the block's outline (the side nearer the target;
+        where both are as near, the episode's chosen side: the two ways round the block)."""
+        clear = self.tip_r + 1.5
+        to = target - p
+        L = float(np.linalg.norm(to))
+        if L < 1e-6:
+            return target
+        u = to / L
+        ahead = p + u * min(L, 4.0)
+        if float(self._sdf(ahead, centre, yaw)) >= clear:
+            return target
+        ex, ey = np.array([0.05, 0.0]), np.array([0.0, 0.05])  # the outline's normal by central differences
+        g = np.array(
+            [
+                float(self._sdf(p + ex, centre, yaw) - self._sdf(p - ex, centre, yaw)),
+                float(self._sdf(p + ey, centre, yaw) - self._sdf(p - ey, centre, yaw)),
+            ]
+        )
+        g /= max(float(np.linalg.norm(g)), 1e-9)
+        tang = np.array([-g[1], g[0]])
+        along = float(tang @ u)
+        sign = self.swing if abs(along) < 0.2 else math.copysign(1.0, along)
+        out: F64 = p + 4.0 * sign * tang + max(0.0, clear + 0.5 - float(self._sdf(p, centre, yaw))) * g
+        return out
+
+    def _park_tips(self) -> F64:
+        home = self.kin.home()
+        out = home.copy()
+        for f in range(N_FINGERS):
+            radial = home[f, :2] / np.linalg.norm(home[f, :2])
+            out[f, :2] = home[f, :2] + self.c.park_out_mm * radial
+            out[f, 2] = self.c.park_z_mm
+        return out
+
+    def _candidates(self) -> list[PushMode]:
+        w = self.half_spacing
+        singles = [PushMode((f,), (0.0,)) for f in range(N_FINGERS)]
+        # Any two fingers, either on the push line's left: neighbours push a face side by side, the
+        # fingers across the hand take over from the sides late in a push along a diagonal.
+        pairs = [PushMode((f, g), (w, -w)) for f in range(N_FINGERS) for g in range(N_FINGERS) if f != g]
+        return singles + pairs
+
+    def _tips_for(self, mode: PushMode, pushers: F64) -> F64:
+        tips = self.park.copy()
+        for k, f in enumerate(mode.fingers):
+            tips[f] = pushers[k]
+        return tips
+
+    def _reachable(self, tips: F64) -> bool:
+        return not self.kin.workspace_check(tips)
+
+    def _sane(self, mode: PushMode, approach: F64) -> bool:
+        """Each pusher is nearer its own place on the line than the other's (no crossing over)."""
+        if len(mode.fingers) == 1:
+            return True
+        homes = self.kin.home()[list(mode.fingers), :2]
+        straight = np.linalg.norm(homes - approach[:, :2], axis=-1).sum()
+        crossed = np.linalg.norm(homes[::-1] - approach[:, :2], axis=-1).sum()
+        return bool(straight <= crossed)
+
+    def _plan(self, rng: np.random.Generator, exclude: PushMode | None = None) -> list[tuple[PushMode, float]]:
+        """Segments (mode, progress at which it hands over) covering the push from the block's start
+        (progress 0) to the goal (1), the block's yaw kept. Each segment's mode can line up at its
+        start and push in reach to its end, with a margin for a block that turns or drifts; among the
+        modes that go (nearly) furthest, one at random. `exclude` may not start the plan (it stalled)."""
+        centre, yaw = self._block()
+        d = self.goal - centre
+        dist = float(np.linalg.norm(d))
+        d = d / max(dist, 1e-9)
+        grid = np.linspace(0.0, 1.0, 11)
+        cands = self._candidates()
+        push_ok = np.zeros((len(cands), len(grid)), dtype=bool)
+        line_ok = np.zeros_like(push_ok)
+        for i, mode in enumerate(cands):
+            for j, a in enumerate(grid):
+                c = centre + a * dist * d
+                lined = self._push_tips(mode, c, yaw, d, self.gap + 1.0)
+                line_ok[i, j] = self._reachable(self._tips_for(mode, lined)) and self._sane(mode, lined)
+                push_ok[i, j] = self._reachable(
+                    self._tips_for(mode, self._push_tips(mode, c, yaw, d, -self.depth - PLAN_MARGIN_MM))
+                )
+        plan: list[tuple[PushMode, float]] = []
+        j0 = 0
+        while True:
+            reach = []
+            for i in range(len(cands)):
+                if not line_ok[i, j0] or (not plan and cands[i] == exclude):
+                    reach.append(-1)
+                    continue
+                j = j0
+                while j + 1 < len(grid) and push_ok[i, j + 1]:
+                    j += 1
+                reach.append(j)
+            best = max(reach)
+            if best <= j0:  # no mode gets further: push with the best-placed finger and hope
+                fb = self._fallback_mode()
+                if plan and plan[-1][0] == fb:
+                    plan[-1] = (fb, 1.0)
+                else:
+                    plan.append((fb, 1.0))
+                return plan
+            top = [i for i, r in enumerate(reach) if r >= best - (1 if best < len(grid) - 1 else 0)]
+            top = [i for i in top if reach[i] == len(grid) - 1] or top
+            i = top[int(rng.integers(len(top)))]
+            j_end = min(reach[i], best)
+            if j_end >= len(grid) - 1:
+                if plan and plan[-1][0] == cands[i]:
+                    plan[-1] = (cands[i], 1.0)
+                else:
+                    plan.append((cands[i], 1.0))
+                return plan
+            j_end = max(j0 + 1, j_end - 1)  # hand over a step before the reach runs out
+            if plan and plan[-1][0] == cands[i]:  # the same mode again: one longer segment
+                plan[-1] = (cands[i], float(grid[j_end]))
+            else:
+                plan.append((cands[i], float(grid[j_end])))
+            j0 = j_end
+
+    def _fallback_mode(self) -> PushMode:
+        centre, _ = self._block()
+        d = self.goal - centre
+        back = -d / max(float(np.linalg.norm(d)), 1e-9)
+        home = self.kin.home()[:, :2]
+        f = int(np.argmax(home @ back))
+        return PushMode((f,), (0.0,))
+
+    # ---- the controller ------------------------------------------------------------------------
+    def joints(self, t: float) -> F64:
+        """The 12 joint travels (mm) to command at `t` s since the episode started."""
+        with self._lock:
+            dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+            self._t_last = t
+            desired, speed = self._desired(t)
+            step = desired - self._cmd
+            dist = np.linalg.norm(step, axis=-1, keepdims=True)
+            scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
+            before = self._cmd
+            self._move_to(self._cmd + step * scale)
+            # Stalled: the target is still away but reach lets the tips move no further.
+            moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
+            if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
+                self._stalled_s += dt
+            elif dt > 0.0:
+                self._stalled_s = 0.0
+            return self._joints.copy()
+
+    def pose(self, t: float) -> list[float]:
+        """`joints(t)` as a list: a `ScriptedOperator` pose."""
+        return [float(v) for v in self.joints(t)]
+
+    @property
+    def done(self) -> bool:
+        return self.phase == "hold"
+
+    @property
+    def mode(self) -> PushMode:
+        return self.plan[min(self.segment, len(self.plan) - 1)][0]
+
+    @property
+    def mode_name(self) -> str:
+        """The plan's modes joined by '>', e.g. 'single-2>pair-1-3' (a hand-over)."""
+        return ">".join(m.name for m, _ in self.plan)
+
+    def _move_to(self, tips: F64) -> None:
+        """Command `tips`, or as far towards them from the last command as reach allows."""
+        for frac in (1.0, 0.5, 0.25, 0.1):
+            cand = self._cmd + frac * (tips - self._cmd)
+            try:
+                self._joints = self.kin.ik(cand)
+            except UnreachableError:
+                continue
+            self._cmd = cand
+            return
+
+    def _progress(self, centre: F64) -> float:
+        return float((centre - self.start) @ self.d0) / max(self.dist0, 1e-9)
+
+    def _desired(self, t: float) -> tuple[F64, float]:
+        """(target fingertips (4, 3), speed mm/s) of the current phase; advances the phase."""
+        centre, yaw = self._block()
+        to_goal = self.goal - centre
+        dist = float(np.linalg.norm(to_goal))
+        d = to_goal / max(dist, 1e-9)
+        if dist > 3.0:  # within a few mm of the goal the line's direction is noise: keep the last good one
+            self._d_push = d
+        dp = self._d_push
+        mode, hand_over = self.plan[self.segment]
+        idx = list(mode.fingers)
+        if self.phase == "wait":
+            if t < self.delay:
+                return self._cmd.copy(), 0.0
+            self.phase = "approach"
+        if self.phase == "approach":
+            target = self._push_tips(mode, centre, yaw, dp, self.gap)
+            err = float(np.max(np.linalg.norm(self._cmd[idx] - target, axis=-1)))
+            tips = self._tips_for(mode, target)
+            for k, f in enumerate(idx):  # a straight line could cut through the block: go round it
+                tips[f, :2] = self._around(self._cmd[f, :2], target[k, :2], centre, yaw)
+            if err <= self.c.align_tol_mm or self._stalled_s > 2.0 * STALL_S:
+                self.phase, self._t_phase = "push", t
+                self._stalled_s = 0.0
+            return tips, self.approach_speed
+        if self.phase == "push":
+            ahead = float(to_goal @ dp)
+            if dist <= self.stop or ahead <= 0.0:
+                self.phase, self._retreat_from = "retreat", self._cmd[idx].copy()
+            elif hand_over < 1.0 and self._progress(centre) >= hand_over:
+                self.phase = "handover"
+            elif self._stalled_s > STALL_S:  # out of reach before the goal: hand over to a new plan
+                self.phase, self._replan = "handover", True
+                self._stalled_s = 0.0
+            else:
+                wob = self.wobble * math.sin(2.0 * math.pi * self.wobble_hz * (t - self._t_phase) + self.wobble_phase)
+                target = self._push_tips(mode, centre, yaw, dp, -self.depth, wob * min(1.0, dist / 6.0))
+                # Sliding the tips sideways while they press drags the block the wrong way (rubber on
+                # the face): when the block has drifted off the line, back off and line up again.
+                n = np.array([-dp[1], dp[0]])
+                off = float(np.max(np.abs((self._cmd[idx, :2] - target[:, :2]) @ n)))
+                if off <= self.c.realign_mm:
+                    return self._tips_for(mode, target), self.push_speed
+                self.phase = "approach"
+                self.realigns += 1
+                return self._tips_for(mode, self._push_tips(mode, centre, yaw, dp, self.gap)), self.approach_speed
+        if self.phase == "handover":
+            # Back off along the line first (clear of the next pushers), then the next segment lines up.
+            tips = self._cmd.copy()
+            back = self._push_tips(mode, centre, yaw, dp, self.gap + 9.0)
+            tips[idx] = back
+            backed = float(np.max(np.linalg.norm(self._cmd[idx] - back, axis=-1))) < 1.0
+            if backed or self._stalled_s > STALL_S:
+                self._stalled_s = 0.0
+                if self._replan or self.segment + 1 >= len(self.plan):
+                    self._replan = False
+                    self.replans += 1
+                    self.start, self.dist0 = centre, dist
+                    self.d0 = d.copy()
+                    self.plan = self.plan[: self.segment + 1] + self._plan(self._rng, exclude=mode)
+                self.segment += 1
+                self.phase = "approach"
+                nxt = list(self.plan[self.segment][0].fingers)
+                keep = [f for f in idx if f not in nxt]
+                self.park[keep] = self._cmd[keep]  # stay backed off until the push ends
+            return tips, self.approach_speed
+        if self.phase == "retreat":
+            tips = self._cmd.copy()
+            tips[idx, :2] = self._retreat_from[:, :2] - self.c.retreat_mm * dp
+            tips[idx, 2] = self.c.retreat_z_mm
+            if float(np.max(np.linalg.norm(self._cmd[idx] - tips[idx], axis=-1))) < 0.2 or self._stalled_s > STALL_S:
+                self.phase = "hold"
+            return tips, self.approach_speed
+        return self._cmd.copy(), 0.0
+
+
+def run_expert_in_world(
+    world: World,
+    rng: np.random.Generator,
+    duration_s: float = 6.0,
+    dt: float = 0.02,
+    joint_speed_mm_s: float = 28.0,
+    config: BlockSlideExpertConfig | None = None,
+) -> tuple[bool, BlockSlideExpert]:
+    """One episode without boards: reset the world from `rng`, run the expert for `duration_s`, with
+    the joints rate-limited like the DeltaHand's actuators. Returns (success at the end, the expert)."""
+    start = rest_joints(config)
+    world.reset(rng, joints_mm=start)
+    expert = BlockSlideExpert(world, rng, config, start_joints_mm=start)
+    joints = start.copy()
+    for k in range(max(1, round(duration_s / dt))):
+        want = expert.joints(k * dt)
+        joints += np.clip(want - joints, -joint_speed_mm_s * dt, joint_speed_mm_s * dt)
+        world.set_joints(joints)
+        world.step(dt)
+    return world.success(), expert
+
+
+__all__ = [
+    "BlockSlideExpert",
+    "BlockSlideExpertConfig",
+    "PushMode",
+    "rest_joints",
+    "run_expert_in_world",
+]
