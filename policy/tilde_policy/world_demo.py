@@ -32,13 +32,13 @@ import numpy.typing as npt
 import torch
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from torch.utils.data import Dataset
 
 from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_models import DiffusionConfig
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import make_datasets
+from tilde_policy.data.in_memory import InMemoryWindows
 from tilde_policy.models import make_policy
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
 from tilde_policy.train import seed_everything, train
@@ -273,20 +273,6 @@ def _measured(hand: DeltaHand, default: F64) -> F64:
 
 
 # ---- stage 3: training --------------------------------------------------------------------------------
-class InMemoryWindows(Dataset[dict[str, Any]]):
-    """Every training window computed once (no random augmentation): training then costs the model's
-    compute only, not zarr reads per item."""
-
-    def __init__(self, ds: Dataset[dict[str, Any]], n: int) -> None:
-        self.items = [ds[i] for i in range(n)]
-
-    def __len__(self) -> int:
-        return len(self.items)
-
-    def __getitem__(self, i: int) -> dict[str, Any]:
-        return self.items[i]
-
-
 def policy_configs(buffer: Path, cfg: DemoConfig) -> tuple[DiffusionConfig, DataConfig]:
     """The compact DP with the in-hand camera. No crop or rotation augmentation: they move the block
     and the goal disc in the image, i.e. change the answer."""

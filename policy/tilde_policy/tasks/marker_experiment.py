@@ -10,18 +10,17 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 import torch
-from torch.utils.data import Dataset
 
 from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_models import DiffusionConfig
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import make_datasets
+from tilde_policy.data.in_memory import InMemoryWindows
 from tilde_policy.models import make_policy
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
 from tilde_policy.runner.observation import LatestFrames
@@ -98,20 +97,6 @@ def configs(
         joint_noise_mm=0.0,
     )
     return policy, data
-
-
-class InMemoryWindows(Dataset[dict[str, Any]]):
-    """Every item of a dataset computed once (valid when it has no random augmentation): training then
-    costs the model's compute only, not a zarr read per frame per item."""
-
-    def __init__(self, ds: Dataset[dict[str, Any]], n: int) -> None:
-        self.items = [ds[i] for i in range(n)]
-
-    def __len__(self) -> int:
-        return len(self.items)
-
-    def __getitem__(self, i: int) -> dict[str, Any]:
-        return self.items[i]
 
 
 @dataclass(frozen=True)
