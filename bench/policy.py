@@ -5,7 +5,8 @@
   UNet (down dims 512, 1024, 2048), 2 observation steps, horizon 16; with DDIM-10 and
   with DDPM-100. Batch 1, fp32, on this machine's CPU (or CUDA with --device cuda).
 - policy.infer_ms_compact: the compact configuration the CPU runner uses: 96x128
-  images, ResNet18-GN at a quarter width, UNet down dims 64, 128, 256, DDIM-10.
+  images, ResNet18-GN at a quarter width (spatial softmax, 32 keypoints), UNet down dims
+  32, 64, 128 (2.3 M parameters; the vision closed-loop test learns with these), DDIM-10.
   Target <= 50 ms on the 2-core CPU (20 Hz).
 - policy.train_samples_per_s: training samples per second (forward, backward, AdamW
   step) for both configurations, on random data of the right shapes.
@@ -32,7 +33,7 @@ PAPER = DiffusionConfig(
     cameras=("in_hand",), image_size=(216, 288), encoder_width=64, down_dims=(512, 1024, 2048), num_inference_steps=10
 )
 COMPACT = DiffusionConfig(
-    cameras=("in_hand",), image_size=(96, 128), encoder_width=16, down_dims=(64, 128, 256), num_inference_steps=10
+    cameras=("in_hand",), image_size=(96, 128), encoder_width=16, down_dims=(32, 64, 128), num_inference_steps=10
 )
 
 

@@ -64,8 +64,8 @@ def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
     """The policy and runner flags, shared by `run` and `dagger`."""
     p.add_argument("--control-hz", type=float, default=50.0)
     p.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps (diffusion policies)")
-    p.add_argument("--max-state-age", type=float, default=0.1, help="s; an older JOINT_STATE stops the hand")
-    p.add_argument("--max-frame-age", type=float, default=0.25, help="s; an older camera frame stops the hand")
+    p.add_argument("--max-state-age", type=float, default=0.25, help="s; an older JOINT_STATE stops the hand")
+    p.add_argument("--max-frame-age", type=float, default=0.5, help="s; an older camera frame stops the hand")
     p.add_argument("--raw-weights", action="store_true", help="the raw weights, not the EMA ones")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")

@@ -28,8 +28,8 @@ class RunnerConfig:
     """
 
     control_hz: float = 50.0
-    max_state_age_s: float = 0.1
-    max_frame_age_s: float = 0.25
+    max_state_age_s: float = 0.25  # a 2-core host running inference can delay the reader ~100 ms
+    max_frame_age_s: float = 0.5
     max_stall_s: float = 1.0
     lead_steps: int | None = None
     num_inference_steps: int | None = None
