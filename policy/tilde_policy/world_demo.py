@@ -197,6 +197,18 @@ class WorldFollower:
 
 
 # ---- stage 2: demonstrations ------------------------------------------------------------------------
+def _progress(con: Console) -> Progress:
+    """The stage bar: what, progress, count, detail, time so far."""
+    return Progress(
+        TextColumn("      {task.description:<24}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+        console=con,
+    )
+
+
 def record_demos(
     rig: VirtualRig,
     tele: TeleHand,
@@ -221,14 +233,7 @@ def record_demos(
         rig={"rig": "virtual", "teleop": "direct twin", "world": "mujoco block_slide", "expert": "BlockSlideExpert"},
         calibration=tele.calibration().to_dict(),
     )
-    columns = (
-        TextColumn("      {task.description:<24}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[info]}"),
-        TimeElapsedColumn(),
-    )
-    with Progress(*columns, console=con) as bar:
+    with _progress(con) as bar:
         task = bar.add_task("demonstrations", total=cfg.n_demos, info="")
 
         def show(s: SessionStatus) -> None:
@@ -391,14 +396,7 @@ def evaluate(
     _warm_up(lp)
     rest = rest_joints()
     out: list[EvalEpisode] = []
-    columns = (
-        TextColumn("      {task.description:<24}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[info]}"),
-        TimeElapsedColumn(),
-    )
-    with Progress(*columns, console=con) as bar:
+    with _progress(con) as bar:
         task = bar.add_task("evaluation", total=cfg.n_eval, info="")
         for k in range(cfg.n_eval):
             seed = EVAL_SEED + cfg.seed * 1000 + k

@@ -58,7 +58,7 @@ from tilde_sdk.recorder.episode_format import (
 )
 from tilde_sdk.recorder.metadata import board_meta, manifest
 from tilde_sdk.recorder.records import write_json_atomic
-from tilde_sdk.recorder.session import open_root
+from tilde_sdk.recorder.session import DisconnectWatch, open_root
 from tilde_sdk.recorder.sources import FrameLike
 from tilde_sdk.telehand import TeleHand
 from tilde_sdk.twin import (
@@ -286,7 +286,7 @@ class DaggerSession:
         self.result = DaggerResult(config.root)
         self.next_index = 0
         self._rec: EpisodeRecorder | None = None  # the correction recording, for the relay's actions
-        self._gone: list[str] = []
+        self._watch = DisconnectWatch({"deltahand": self.hand, "telehand": self.tele})
         self._last_status = 0.0
         self._t0 = 0.0
 
@@ -294,9 +294,7 @@ class DaggerSession:
     def run(self) -> DaggerResult:
         """Policy, corrections, policy... until STOP, the time limit, a disconnect or an error."""
         self._prepare()
-        hooks = [
-            d.on_disconnect(self._on_disconnect(r)) for r, d in (("deltahand", self.hand), ("telehand", self.tele))
-        ]
+        hooks = self._watch.attach()
         self._t0 = time.monotonic()
         try:
             self.hand.position_mode(hold=True)  # the runner's targets act only in POSITION mode
@@ -370,7 +368,7 @@ class DaggerSession:
                 if not runner.running:
                     ended_by = "runner"
                     break
-                gone = self._disconnected()
+                gone = self._watch.reason()
                 if gone:
                     ended_by = self.result.stopped_by = "disconnected"
                     self.result.error = gone
@@ -386,7 +384,7 @@ class DaggerSession:
         if ended_by == "runner":
             why = f"the runner stopped: {res.stop_reason}" + (f" ({res.detail})" if res.detail else "")
             self.result.runner_stops.append(why)
-            if res.stop_reason == "disconnected" or self._disconnected():
+            if res.stop_reason == "disconnected" or self._watch.reason():
                 self.result.stopped_by, self.result.error = "disconnected", why
                 return None
             # A stale stream, a stall or a bad chunk: the hand holds, and the person decides.
@@ -410,7 +408,7 @@ class DaggerSession:
                 return event
             if event is DaggerEvent.STOP:
                 return None
-            gone = self._disconnected()
+            gone = self._watch.reason()
             if gone:
                 self.result.stopped_by, self.result.error = "disconnected", gone
                 return None
@@ -440,7 +438,7 @@ class DaggerSession:
             event = self.trigger.poll("handover")
             if event in (DaggerEvent.DISCARD, DaggerEvent.STOP):
                 raise _Cancelled(event, f"handover cancelled ({event.value})")
-            gone = self._disconnected()
+            gone = self._watch.reason()
             if gone:
                 raise DisconnectedError(gone)
             self._emit("handover", "handover", u.elapsed_s, "", handover=u)
@@ -496,12 +494,12 @@ class DaggerSession:
                 if cfg.max_correction_s is not None and rec.elapsed() >= cfg.max_correction_s:
                     reason, complete = f"max_correction_s {cfg.max_correction_s:g}", True
                     break
-                gone = self._disconnected() or (
+                gone = self._watch.reason() or (
                     f"writer error: {rec.writer.error}" if rec.writer.error is not None else None
                 )
                 if gone:
                     reason, outcome = gone, "stop"
-                    self.result.stopped_by = "disconnected" if self._gone else "error"
+                    self.result.stopped_by = "disconnected" if self._watch.gone else "error"
                     self.result.error = gone
                     break
                 self._tick("correction", rec.elapsed(), rec.samples())
@@ -583,20 +581,6 @@ class DaggerSession:
         """POSITION mode at the measured pose, so the hand never keeps following or drifting."""
         with contextlib.suppress(TildeError, TimeoutError, OSError):
             self.hand.position_mode(hold=True)
-
-    def _on_disconnect(self, role: str) -> Callable[[DisconnectedError], None]:
-        def hook(err: DisconnectedError) -> None:
-            self._gone.append(f"{role}: {err}")
-
-        return hook
-
-    def _disconnected(self) -> str | None:
-        if self._gone:
-            return self._gone[0]
-        for role, dev in (("deltahand", self.hand), ("telehand", self.tele)):
-            if not dev.connected:
-                return f"{role} on {dev.port_name} is gone"
-        return None
 
     def _tick(self, phase: Phase, elapsed: float, samples: Mapping[str, int] | None = None) -> None:
         now = time.monotonic()

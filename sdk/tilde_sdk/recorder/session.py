@@ -56,6 +56,33 @@ class ResumeMismatchError(TildeError, ValueError):
     """The folder holds a recording this session cannot continue."""
 
 
+class DisconnectWatch:
+    """Which of a session's boards went away, told by their disconnect hooks (on the reader
+    threads) or seen as not connected; `attach()` returns the unhook callables."""
+
+    def __init__(self, devices: Mapping[str, Device]) -> None:
+        self.devices = dict(devices)
+        self.gone: list[str] = []
+
+    def attach(self) -> list[Callable[[], None]]:
+        return [d.on_disconnect(self._hook(role)) for role, d in self.devices.items()]
+
+    def _hook(self, role: str) -> Callable[[DisconnectedError], None]:
+        def hook(err: DisconnectedError) -> None:
+            self.gone.append(f"{role}: {err}")
+
+        return hook
+
+    def reason(self) -> str | None:
+        """Why a board is gone, if one is (even if it came back since: its stream has a hole)."""
+        if self.gone:
+            return self.gone[0]
+        for role, dev in self.devices.items():
+            if not dev.connected:
+                return f"{role} on {dev.port_name} is gone"
+        return None
+
+
 def open_root(root: Path, wanted: Mapping[str, Any], *, resume: bool, what: str = "resume into") -> int:
     """Makes `root` a recording folder described by `wanted` (its dataset.json), or checks that
     the one there matches when `resume`; returns the next episode index."""
@@ -157,7 +184,7 @@ class RecordingSession:
         self._current: EpisodeRecorder | None = None
         self._session_saved: list[Path] = []
         self._last_status = 0.0
-        self._gone: list[str] = []  # filled by the devices' disconnect hooks (reader threads)
+        self._watch = DisconnectWatch(self.sources.devices())
         self._episode_settings: EpisodeSettings | None = None
 
     # ---- public --------------------------------------------------------------
@@ -174,7 +201,7 @@ class RecordingSession:
 
     def run(self) -> SessionResult:
         self._prepare()
-        hooks = [d.on_disconnect(self._on_disconnect(role)) for role, d in self.sources.devices().items()]
+        hooks = self._watch.attach()
         try:
             while self.saved_count < self.config.num_episodes:
                 outcome = self._record_one()
@@ -236,7 +263,7 @@ class RecordingSession:
         reason = "time limit"
         gone: str | None = None
         while rec.elapsed() < limit:
-            gone = self._disconnected()
+            gone = self._watch.reason()
             if gone or rec.writer.error is not None:
                 break
             key = self.keys.poll() if self.keys is not None else None
@@ -277,7 +304,7 @@ class RecordingSession:
         start = time.monotonic()
         self._emit("reset", "reset", 0.0, cfg.reset_time_s, message="reset the scene")
         while (elapsed := time.monotonic() - start) < cfg.reset_time_s:
-            gone = self._disconnected()
+            gone = self._watch.reason()
             if gone:
                 self.result.stopped_by = "disconnected"
                 self.result.error = f"disconnected: {gone}"
@@ -305,21 +332,6 @@ class RecordingSession:
         moved = discard_episode(folder, reason)
         self.result.discarded.append(moved)
         self._emit("discarded", "reset", 0.0, 0.0, message=f"{folder.name} thrown away ({reason}): {moved}")
-
-    def _on_disconnect(self, role: str) -> Callable[[DisconnectedError], None]:
-        def hook(err: DisconnectedError) -> None:
-            self._gone.append(f"{role}: {err}")
-
-        return hook
-
-    def _disconnected(self) -> str | None:
-        """Why a board is gone, if one is (even if it came back since: its stream has a hole)."""
-        if self._gone:
-            return self._gone[0]
-        for role, dev in self.sources.devices().items():
-            if not dev.connected:
-                return f"{role} on {dev.port_name} is gone"
-        return None
 
     def _tick(self, phase: Phase, elapsed: float, limit: float, rec: EpisodeRecorder | None) -> None:
         now = time.monotonic()
