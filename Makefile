@@ -1,7 +1,9 @@
 # Tilde: one entry point for building, testing and benchmarking everything.
 #   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
 #   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy, world)
-#   make demo          the main job on the virtual rig (no hardware)
+#   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
+#   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
+#   make eval [STUDY=] the evaluation suite (docs/results.md): ablation, efficiency, robustness
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
 #   make golden        rewrite protocol/golden.json after a deliberate wire change
 # `make test` runs `make setup` first; system packages come from .ci/install-deps.
@@ -14,7 +16,7 @@ JOBS ?= $(shell nproc)
 B ?= all
 BENCH_GROUPS := protocol telehand deltahand sdk policy world
 
-.PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest policy-test hil test bench demo clean \
+.PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
         $(addprefix bench-,$(BENCH_GROUPS))
 
 setup: .venv/.stamp
@@ -100,7 +102,14 @@ bench-world: setup native
 	$(PY) bench/world.py
 
 demo: native avr-images
+	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo
+
+demo-sdk: native avr-images
 	$(PY) -m tilde_sdk.demo
+
+STUDY ?= all
+eval: setup
+	MUJOCO_GL=egl $(PY) -m tilde_policy.evaluation $(STUDY)
 
 clean:
 	rm -rf build .venv

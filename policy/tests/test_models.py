@@ -70,6 +70,22 @@ def test_resnet18_groupnorm_shapes_and_params() -> None:
     assert keyed(torch.rand(3, 3, 40, 56)).shape == (3, 10)
 
 
+def test_small_stem_keeps_an_eighth_of_the_resolution() -> None:
+    """The "small" stem: /8 overall (a 48x64 image leaves a 6x8 map, the imagenet stem 2x2), three
+    stages, and the config's feature size follows it."""
+    big, small = ResNet18GN(width=8), ResNet18GN(width=8, stem="small")
+    x = torch.rand(2, 3, 48, 64)
+    assert big.layers(big.stem(x)).shape[-2:] == (2, 2)
+    assert small.layers(small.stem(x)).shape == (2, 32, 6, 8)
+    assert small(x).shape == (2, 32)  # avg pool: the last stage's 4 * width channels
+    cfg = DiffusionConfig(encoder_width=8, pool="avg", encoder_stem="small", down_dims=(16, 32))
+    assert cfg.image_feature_dim == 32
+    with pytest.raises(ValueError, match="encoder_stem"):
+        DiffusionConfig(encoder_stem="tiny")
+    with pytest.raises(ValueError, match="stem"):
+        ResNet18GN(stem="tiny")
+
+
 def test_spatial_softmax_finds_the_bright_spot() -> None:
     """The keypoint follows a hot pixel: its expected (x, y) is the pixel's place in [-1, 1]."""
     from tilde_policy.models.resnet import SpatialSoftmax

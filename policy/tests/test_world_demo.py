@@ -44,5 +44,8 @@ def test_world_demo_smoke(tmp_path: Path) -> None:
         n = sum(1 for _ in c.decode(video=0))
     assert n > 5
     assert res.plot is not None and res.plot.stat().st_size > 1000
+    # the demonstrations' plots (desired against actual) with the paper's mapping error
+    assert len(res.mapping_error_mm) == 1 and 0.0 <= res.mapping_error_mm[0] < 5.0
+    assert any((res.out / "plots").rglob("*.png"))
     summary = json.loads((res.out / "summary.json").read_text())
     assert 0.0 <= summary["success_rate"] <= 1.0

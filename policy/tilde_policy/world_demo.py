@@ -10,7 +10,7 @@
    by the task's check at the end of each episode (`world.task.success()` after `eval_time_s`);
 5. print the success rate; write plots and an mp4 of a few evaluation episodes to the output folder.
 
-    python -m tilde_policy.world_demo [--demos 40] [--train-steps 1500] [--eval 20] [--out build/world_demo]
+    python -m tilde_policy.world_demo [--demos 40] [--train-steps 3000] [--eval 20] [--out build/world_demo]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -34,7 +34,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from tilde_policy.config.configuration_data import DataConfig
-from tilde_policy.config.configuration_models import DiffusionConfig
+from tilde_policy.config.configuration_models import BCConfig, DiffusionConfig, IBCConfig, ModelConfig
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import make_datasets
@@ -43,20 +43,17 @@ from tilde_policy.models import make_policy
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
 from tilde_policy.train import seed_everything, train
 from tilde_sdk.camera import Camera
-from tilde_sdk.camera.synthetic import SyntheticCamera
 from tilde_sdk.dataset import BuildConfig, ReplayBuffer, build_replay_buffer
 from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.plot import from_recording, make_episode_plots
 from tilde_sdk.protocol import messages as m
-from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus
+from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus, load_episode
 from tilde_sdk.sim.process import REPO_ROOT
 from tilde_sdk.sim.rig import VirtualRig
-from tilde_sdk.sim.world import BlockSlide, InHandCamera, World, hand_camera
-from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints
+from tilde_sdk.sim.world import BlockSlide, World, hand_camera
+from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
 from tilde_sdk.telehand import TeleHand
 from tilde_sdk.twin import engage
-
-if TYPE_CHECKING:  # at run time mujoco comes after tilde_sdk.sim.world, which picks its headless GL backend
-    import mujoco
 
 F64 = npt.NDArray[np.float64]
 CAMERA = "in_hand"
@@ -68,19 +65,17 @@ class DemoConfig:
     """The pipeline's sizes. The defaults are the full run; the CI smoke test shrinks them."""
 
     n_demos: int = 40
-    train_steps: int = 1500
+    train_steps: int = 3000
     n_eval: int = 20
-    episode_time_s: float = 9.0
-    reset_time_s: float = 1.5
-    eval_time_s: float = 9.0
-    image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1.5 mm per px at the table
-    batch_size: int = 32
+    episode_time_s: float = 6.0  # the expert is done in 2-4 s (6 s at worst, world only)
+    reset_time_s: float = 1.0
+    eval_time_s: float = 7.0
+    image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1 mm per px at the block top
+    batch_size: int = 64
     lr: float = 1e-3
     n_videos: int = 3  # evaluation episodes written to the mp4
-    # Draw the goal disc on top of the block's height too: the 4 mm disc lies 12-20 mm from a block whose
-    # half-diagonal is 21 mm, so the block often hides it from the top-down camera, and a policy that
-    # sees only the camera and the joints cannot know where to push (measured: 1/20 without the marker).
-    goal_marker: bool = True
+    n_episode_plots: int = 2  # demonstrations plotted (desired against actual, rates, mapping error)
+    expert_modes: str = "any"  # BlockSlideExpertConfig.modes: "any" is the multimodal expert (docs/world.md)
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
@@ -90,8 +85,10 @@ class DemoConfig:
     downsample: int = 2
     encoder_width: int = 8
     num_keypoints: int = 16
-    down_dims: tuple[int, ...] = (16, 32, 64)  # the U-Net dominates the step time: ~4 steps/s on 2 cores
+    encoder_stem: str = "small"  # /8: the 48x64 image keeps a 6x8 map to localise the block on
+    down_dims: tuple[int, ...] = (32, 64, 128)  # ~8 steps/s at batch 64 on the 2 idle cores
     num_inference_steps: int = 10
+    mlp_dims: tuple[int, ...] = (512, 512, 256)  # BC and IBC (ablation only)
 
 
 @dataclass
@@ -115,48 +112,12 @@ class DemoResult:
     expert_success: list[bool] = field(default_factory=list)
     video: Path | None = None
     plot: Path | None = None
+    mapping_error_mm: list[float] = field(default_factory=list)  # per plotted demonstration
     times_s: dict[str, float] = field(default_factory=dict)
 
     @property
     def success_rate(self) -> float:
         return sum(e.success for e in self.evaluation) / max(1, len(self.evaluation))
-
-
-class GoalMarkedCamera(InHandCamera):
-    """The in-hand camera with the Block Slide goal also drawn as a flat disc just above the block's
-    top (an overlay, not in the physics): the camera sees it even when the block covers the real one."""
-
-    def _add_legs(self, scene: mujoco.MjvScene) -> None:
-        import mujoco
-
-        super()._add_legs(scene)
-        task = self.world.task
-        if not isinstance(task, BlockSlide) or scene.ngeom >= scene.maxgeom:
-            return
-        g = scene.geoms[scene.ngeom]
-        r = task.tolerance_mm * 1e-3
-        pos = np.array([task.goal_mm[0] * 1e-3, task.goal_mm[1] * 1e-3, (task.obj.height_mm + 0.5) * 1e-3])
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([r, r, 2e-4]), pos, np.eye(3).ravel(),
-                            GOAL_RGBA)  # fmt: skip
-        scene.ngeom += 1
-
-
-GOAL_RGBA = np.array([0.9, 0.1, 0.9, 1.0], dtype=np.float32)  # magenta: unlike any fingertip or object
-
-
-def world_camera(world: World, goal_marker: bool, fps: float = 30.0) -> SyntheticCamera:
-    """The world's in-hand camera as an SDK camera, with or without the goal overlay."""
-    if not goal_marker:
-        return hand_camera(world, fps=fps, name=CAMERA)
-    local = threading.local()
-
-    def render(_t: float) -> npt.NDArray[np.uint8]:
-        cam: GoalMarkedCamera | None = getattr(local, "cam", None)
-        if cam is None:
-            cam = local.cam = GoalMarkedCamera(world)
-        return cam.render()
-
-    return SyntheticCamera(render, name=CAMERA, fps=fps)
 
 
 class WorldFollower:
@@ -240,7 +201,7 @@ def record_demos(
             if s.event == "started":
                 rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + s.episode_index)
                 world.reset(rng, joints_mm=rest)
-                expert = BlockSlideExpert(world, rng, start_joints_mm=rest)
+                expert = BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=cfg.expert_modes), rest)
                 state["expert"] = expert
                 rig.operator.play(expert.pose)
             elif s.event == "saved" or (s.event == "reset" and "expert" in state):
@@ -278,24 +239,39 @@ def _measured(hand: DeltaHand, default: F64) -> F64:
 
 
 # ---- stage 3: training --------------------------------------------------------------------------------
-def policy_configs(buffer: Path, cfg: DemoConfig) -> tuple[DiffusionConfig, DataConfig]:
-    """The compact DP with the in-hand camera. No crop or rotation augmentation: they move the block
-    and the goal disc in the image, i.e. change the answer."""
-    policy = DiffusionConfig(
-        cameras=(CAMERA,),
-        image_size=cfg.image_size,
-        horizon=cfg.horizon,
-        n_obs_steps=cfg.n_obs_steps,
-        n_action_steps=cfg.n_action_steps,
-        encoder_width=cfg.encoder_width,
-        num_keypoints=cfg.num_keypoints,
-        down_dims=cfg.down_dims,
-        num_inference_steps=cfg.num_inference_steps,
-        prediction_type="sample",
-    )
+def policy_configs(
+    buffer: Path, cfg: DemoConfig, policy_type: str = "dp", cameras: tuple[str, ...] = (CAMERA,)
+) -> tuple[ModelConfig, DataConfig]:
+    """The compact policy: DP (the main job), or the BC and IBC baselines for the ablation, with the
+    in-hand camera or (cameras=()) state only. The same encoder, horizons and data for all three. No
+    crop or rotation augmentation: they move the block in the image, i.e. change the answer."""
+    common: dict[str, Any] = {
+        "cameras": cameras,
+        "image_size": cfg.image_size,
+        "horizon": cfg.horizon,
+        "n_obs_steps": cfg.n_obs_steps,
+        "n_action_steps": cfg.n_action_steps,
+        "encoder_width": cfg.encoder_width,
+        "num_keypoints": cfg.num_keypoints,
+        "encoder_stem": cfg.encoder_stem,
+    }
+    policy: ModelConfig
+    if policy_type == "dp":
+        policy = DiffusionConfig(
+            **common,
+            down_dims=cfg.down_dims,
+            num_inference_steps=cfg.num_inference_steps,
+            prediction_type="sample",
+        )
+    elif policy_type == "bc":
+        policy = BCConfig(**common, hidden_dims=cfg.mlp_dims)
+    elif policy_type == "ibc":
+        policy = IBCConfig(**common, hidden_dims=cfg.mlp_dims)
+    else:
+        raise ValueError(f"policy_type must be dp, bc or ibc, got {policy_type!r}")
     data = DataConfig(
         path=buffer,
-        cameras=(CAMERA,),
+        cameras=cameras,
         n_obs_steps=cfg.n_obs_steps,
         horizon=cfg.horizon,
         n_action_steps=cfg.n_action_steps,
@@ -310,10 +286,15 @@ def policy_configs(buffer: Path, cfg: DemoConfig) -> tuple[DiffusionConfig, Data
 
 
 def train_policy(
-    buffer: Path, out_dir: Path, cfg: DemoConfig, progress: bool = True
+    buffer: Path,
+    out_dir: Path,
+    cfg: DemoConfig,
+    progress: bool = True,
+    policy_type: str = "dp",
+    cameras: tuple[str, ...] = (CAMERA,),
 ) -> tuple[Path, list[tuple[int, float]]]:
-    """Train the compact DP on `buffer`; returns (last checkpoint, the (step, loss) log)."""
-    policy_cfg, data_cfg = policy_configs(buffer, cfg)
+    """Train the compact policy on `buffer`; returns (last checkpoint, the (step, loss) log)."""
+    policy_cfg, data_cfg = policy_configs(buffer, cfg, policy_type, cameras)
     seed_everything(cfg.seed)
     train_ds, _, normalizer = make_datasets(data_cfg)
     windows = InMemoryWindows(train_ds, len(train_ds))
@@ -330,7 +311,7 @@ def train_policy(
         log_every=max(1, cfg.train_steps // 20),
     )
     result = train(
-        policy, windows, tcfg, normalizer=normalizer, data_config=data_cfg, policy_type="dp", progress=progress
+        policy, windows, tcfg, normalizer=normalizer, data_config=data_cfg, policy_type=policy_type, progress=progress
     )
     if result.last_checkpoint is None:
         raise RuntimeError("training wrote no checkpoint")
@@ -480,9 +461,39 @@ def write_plot(result: DemoResult, losses: list[tuple[int, float]], path: Path) 
     return path
 
 
+def write_episode_plots(recorded: list[Path], out: Path, con: Console) -> list[float]:
+    """`tilde plot` figures of a few demonstrations; returns their mapping errors (the paper's figure:
+    mean |desired - actual| per joint, mm)."""
+    errors = []
+    for path in recorded:
+        with load_episode(path) as ep:
+            report = make_episode_plots(from_recording(ep), out / path.name)
+        errors.append(report.mapping_error.mean_mm)
+        con.print(f"      {out / path.name}: mapping error {report.mapping_error.mean_mm:.3f} mm (paper: 0.20-0.23)")
+    return errors
+
+
 # ---- the pipeline ----------------------------------------------------------------------------------------
+@contextmanager
+def rig_and_world(
+    workdir: Path, world: World
+) -> Iterator[tuple[VirtualRig, TeleHand, DeltaHand, WorldFollower, Camera]]:
+    """The virtual rig with the world following its DeltaHand and the world's in-hand camera."""
+    with (
+        VirtualRig(workdir=workdir) as rig,
+        TeleHand(rig.telehand_port) as tele,
+        DeltaHand(rig.deltahand_port) as hand,
+        WorldFollower(world, hand) as follower,
+        hand_camera(world, name=CAMERA) as cam,
+    ):
+        cam.wait_first(10.0)
+        yield rig, tele, hand, follower, cam
+
+
 def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = None) -> DemoResult:
-    """The whole main job; every stage's artefact lands under `out` (removed first)."""
+    """The whole main job; every stage's artefact lands under `out` (removed first). The rig is shut
+    down while the policy trains: its two simulators, the world and the camera would take half the
+    two cores from training."""
     cfg = cfg if cfg is not None else DemoConfig()
     con = con if con is not None else Console(highlight=False)
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
@@ -496,14 +507,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     con.print("[bold][1/5][/] virtual rig (simavr TeleHand ⇄ twin UART ⇄ virtual DeltaHand) and the MuJoCo world")
     t = time.perf_counter()
     world = World(BlockSlide())
-    with (
-        VirtualRig(workdir=out / "rig") as rig,
-        TeleHand(rig.telehand_port) as tele,
-        DeltaHand(rig.deltahand_port) as hand,
-        WorldFollower(world, hand) as follower,
-        world_camera(world, cfg.goal_marker) as cam,
-    ):
-        cam.wait_first(10.0)
+    with rig_and_world(out / "rig", world) as (rig, tele, hand, follower, cam):
         # Engage needs the sliders near the DeltaHand's pose; then the sliders glide to the rest pose.
         start = _measured(hand, rest)
         rig.operator.play(lambda _t: [float(v) for v in start])
@@ -523,54 +527,50 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
         res.times_s["record"] = time.perf_counter() - t
         if follower.error is not None:
             raise RuntimeError(f"the world thread died: {follower.error!r}")
-        con.print(
-            f"      {len(res.recorded)} saved ({session.stopped_by}); expert success "
-            f"{sum(res.expert_success)}/{len(res.expert_success)}"
-        )
-        if not res.recorded:
-            raise RuntimeError(f"no demonstration saved ({session.stopped_by}: {session.error})")
-
-        con.print(
-            f"[bold][3/5][/] dataset at 20 Hz ({cfg.image_size[0]}x{cfg.image_size[1]} images), compact DP training"
-        )
-        t = time.perf_counter()
-        train_root = _successful(res.recorded, res.expert_success, out, cfg.keep_failed)
-        built = build_replay_buffer(
-            train_root, out / "dataset.zarr", BuildConfig(rate_hz=20.0, image_size=cfg.image_size)
-        )
-        res.dataset, res.dataset_steps = built.path, built.steps
-        rb = ReplayBuffer(built.path)
-        con.print(
-            f"      {rb.n_episodes} episodes ({'all' if train_root == out / 'recordings' else 'the successful'} "
-            f"demonstrations), {built.steps} steps; keys {', '.join(sorted(rb.keys()))}"
-        )
-        res.times_s["dataset"] = time.perf_counter() - t
-        t = time.perf_counter()
-        ckpt, losses = train_policy(built.path, out / "train", cfg)
-        res.checkpoint = ckpt
-        res.final_loss = losses[-1][1] if losses else float("nan")
-        res.times_s["train"] = time.perf_counter() - t
-        con.print(
-            f"      {cfg.train_steps} steps in {res.times_s['train']:.0f} s, final loss {res.final_loss:.4f}; {ckpt}"
-        )
-
-        con.print(
-            f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner"
-        )
-        t = time.perf_counter()
         engaged.stop()
-        hand.position_mode()
+    con.print(
+        f"      {len(res.recorded)} saved ({session.stopped_by}); expert success "
+        f"{sum(res.expert_success)}/{len(res.expert_success)}"
+    )
+    if not res.recorded:
+        raise RuntimeError(f"no demonstration saved ({session.stopped_by}: {session.error})")
+
+    con.print(f"[bold][3/5][/] dataset at 20 Hz ({cfg.image_size[0]}x{cfg.image_size[1]} images), compact DP training")
+    t = time.perf_counter()
+    train_root = _successful(res.recorded, res.expert_success, out, cfg.keep_failed)
+    built = build_replay_buffer(train_root, out / "dataset.zarr", BuildConfig(rate_hz=20.0, image_size=cfg.image_size))
+    res.dataset, res.dataset_steps = built.path, built.steps
+    rb = ReplayBuffer(built.path)
+    con.print(
+        f"      {rb.n_episodes} episodes ({'all' if train_root == out / 'recordings' else 'the successful'} "
+        f"demonstrations), {built.steps} steps; keys {', '.join(sorted(rb.keys()))}"
+    )
+    res.times_s["dataset"] = time.perf_counter() - t
+    t = time.perf_counter()
+    ckpt, losses = train_policy(built.path, out / "train", cfg)
+    res.checkpoint = ckpt
+    res.final_loss = losses[-1][1] if losses else float("nan")
+    res.times_s["train"] = time.perf_counter() - t
+    con.print(f"      {cfg.train_steps} steps in {res.times_s['train']:.0f} s, final loss {res.final_loss:.4f}; {ckpt}")
+
+    con.print(
+        f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner"
+    )
+    t = time.perf_counter()
+    lp = load_policy(ckpt)
+    videos: list[list[npt.NDArray[np.uint8]]] = []
+    with rig_and_world(out / "rig_eval", world) as (rig, _tele, hand, follower, cam):
         rig.operator.pause()
-        lp = load_policy(ckpt)
-        videos: list[list[npt.NDArray[np.uint8]]] = []
+        hand.position_mode()
         res.evaluation = evaluate(lp, hand, world, follower, cam, cfg, con, videos)
-        res.times_s["evaluate"] = time.perf_counter() - t
+    res.times_s["evaluate"] = time.perf_counter() - t
 
     con.print("[bold][5/5][/] results")
     t = time.perf_counter()
     if videos:
         res.video = write_video(videos, out / "evaluation.mp4")
     res.plot = write_plot(res, losses, out / "evaluation.png")
+    res.mapping_error_mm = write_episode_plots(res.recorded[: cfg.n_episode_plots], out / "plots", con)
     res.times_s["figures"] = time.perf_counter() - t
     res.times_s["total"] = time.perf_counter() - t_all
     summary = {
@@ -580,6 +580,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
         "expert_success": res.expert_success,
         "dataset_steps": res.dataset_steps,
         "final_loss": res.final_loss,
+        "mapping_error_mm": res.mapping_error_mm,
         "times_s": res.times_s,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))

@@ -29,6 +29,7 @@ from tilde_sdk.sim.world import (  # noqa: E402
     WorldConfig,
     hand_camera,
 )
+from tilde_sdk.sim.world.experts import rest_joints  # noqa: E402
 
 F64 = npt.NDArray[np.float64]
 KIN = HandKinematics()
@@ -160,7 +161,7 @@ def test_block_slide_success_flips_at_the_goal() -> None:
     task = BlockSlide()
     w = World(task, seed=3)
     assert not task.success()
-    assert task.info()["distance_mm"] >= task.goal_distance_mm[0] - 1e-9
+    assert task.info()["distance_mm"] >= 10.0
     task.place_block(task.goal_mm, 0.3)
     mujoco.mj_forward(w.model, w.data)
     assert task.success()
@@ -174,8 +175,24 @@ def test_block_slide_success_flips_at_the_goal() -> None:
     assert not task.success()
 
 
-def test_block_slide_goals_stay_in_reach() -> None:
+def test_block_slide_fixed_goal_layout() -> None:
     task = BlockSlide()
+    w = World(task)
+    rng = np.random.default_rng(7)
+    starts = []
+    for _ in range(50):
+        w.reset(rng, joints_mm=rest_joints())
+        assert np.array_equal(task.goal_mm, np.asarray(task.goal_xy_mm))
+        assert task.start_x_mm[0] <= task.start_mm[0] <= task.start_x_mm[1]
+        assert task.start_y_mm[0] <= task.start_mm[1] <= task.start_y_mm[1]
+        assert task.info()["distance_mm"] > task.tolerance_mm  # never solved at reset
+        assert w.tip_object_contacts() == []
+        starts.append(task.start_mm.copy())
+    assert np.ptp(np.array(starts), axis=0).min() > 3.0  # the start is really random
+
+
+def test_block_slide_goals_stay_in_reach() -> None:
+    task = BlockSlide(goal_xy_mm=None)
     w = World(task)
     rng = np.random.default_rng(7)
     for _ in range(50):

@@ -9,20 +9,31 @@ from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints, run_expert_in_world
 
 N_RESETS = 20
-# Measured: 18/20 of these resets (seeds 0-19), 56/60 (93 %) of seeds 0-59, with 8 s episodes; through
-# the virtual rig (twin mode, 9 s episodes) 35/40. The failures are diagonal pushes to goals near the
-# edge of reach, left 4-8 mm short. The bar sits below the measured figure, far above a mover that
-# does not push the block where it should (0 %).
-MIN_SUCCESS = 0.8
+# Measured (fixed goal, the default layout): 30/30 of seeds 0-29 with 7 s episodes. Random goals
+# (goal_xy_mm=None): 18/20 of seeds 0-19, 56/60 (93 %) of 0-59 with 8 s episodes; its failures are
+# diagonal pushes to goals near the edge of reach, left 4-8 mm short. The bars sit below the measured
+# figures, far above a mover that does not push the block where it should (0 %).
+MIN_SUCCESS = 0.9
+MIN_SUCCESS_RANDOM_GOAL = 0.8
 
 
 def test_block_slide_expert_succeeds_on_random_resets() -> None:
     w = World(BlockSlide())
-    results = [run_expert_in_world(w, np.random.default_rng(s), duration_s=8.0) for s in range(N_RESETS)]
+    results = [run_expert_in_world(w, np.random.default_rng(s), duration_s=7.0) for s in range(N_RESETS)]
     rate = sum(ok for ok, _ in results) / N_RESETS
     modes = {e.mode_name for _, e in results}
     assert rate >= MIN_SUCCESS, rate
-    assert len(modes) >= 4  # multimodal: several finger choices and hand-overs across resets
+    # Multimodal: a pair, either finger alone (which one depends on the block and the draw).
+    assert {"pair-0-3", "single-0", "single-3"} <= modes, modes
+
+
+def test_block_slide_expert_with_random_goals() -> None:
+    w = World(BlockSlide(goal_xy_mm=None))
+    results = [run_expert_in_world(w, np.random.default_rng(s), duration_s=8.0) for s in range(N_RESETS)]
+    rate = sum(ok for ok, _ in results) / N_RESETS
+    modes = {e.mode_name for _, e in results}
+    assert rate >= MIN_SUCCESS_RANDOM_GOAL, rate
+    assert len(modes) >= 4  # several finger choices and hand-overs across resets
 
 
 def test_expert_is_repeatable_and_noisy() -> None:
@@ -36,3 +47,12 @@ def test_expert_is_repeatable_and_noisy() -> None:
     assert (a.push_z, a.push_speed) != (c.push_z, c.push_speed)
     pose = a.pose(0.0)
     assert len(pose) == 12 and all(0.0 <= v <= 20.0 for v in pose)
+
+
+def test_expert_ends_back_at_the_rest_pose() -> None:
+    """After the push the hand goes home: "done" must not look like a push in progress."""
+    w = World(BlockSlide())
+    ok, expert = run_expert_in_world(w, np.random.default_rng(3), duration_s=7.0)
+    assert ok and expert.done
+    assert np.abs(expert.joints(7.0) - rest_joints()).max() < 0.3
+    assert w.success()  # going home did not disturb the block

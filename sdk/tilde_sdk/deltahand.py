@@ -29,7 +29,6 @@ STROKE_MM = m.PARAMS[int(m.ParamId.TARGET_MAX_UM)].max / 1000.0
 DELTAHAND_KINDS = (m.BoardKind.DELTAHAND, m.BoardKind.VIRTUAL_DELTAHAND)
 
 
-
 class WrongBoardError(TildeError):
     """The port answered, but with another kind of board."""
 

@@ -46,8 +46,7 @@ def task_pose(episode: int) -> Pose:
     def pose(t: float) -> list[float]:
         ramp = min(1.0, t / 0.5)  # start gently from the rest pose
         return [
-            10.0 + ramp * 4.0 * math.sin(2 * math.pi * rate * (1 + 0.1 * j) * t + 0.9 * j + episode)
-            for j in range(12)
+            10.0 + ramp * 4.0 * math.sin(2 * math.pi * rate * (1 + 0.1 * j) * t + 0.9 * j + episode) for j in range(12)
         ]
 
     return pose
@@ -71,9 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     recordings = out / "recordings"
 
     con.print("[bold][1/5][/] virtual rig: simavr TeleHand ⇄ twin UART ⇄ virtual DeltaHand")
-    with VirtualRig(workdir=out / "rig") as rig, TeleHand(rig.telehand_port) as tele, DeltaHand(
-        rig.deltahand_port
-    ) as hand:
+    with (
+        VirtualRig(workdir=out / "rig") as rig,
+        TeleHand(rig.telehand_port) as tele,
+        DeltaHand(rig.deltahand_port) as hand,
+    ):
         for name, dev in (("TeleHand", tele), ("DeltaHand", hand)):
             assert dev.info is not None
             clock = dev.sync_clock(16)

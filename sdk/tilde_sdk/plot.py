@@ -109,8 +109,6 @@ class EpisodeArrays:
         return p if p.suffix == ".npz" else p.with_name(p.name + ".npz")
 
 
-
-
 def from_recording(ep: Episode, desired: DesiredSource = "auto") -> EpisodeArrays:
     """The arrays of a recorded episode (tilde_sdk.recorder), on host arrival times.
 

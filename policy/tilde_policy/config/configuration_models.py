@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 _BETA_SCHEDULES = ("squaredcos_cap_v2", "linear")
 _POOLS = ("spatial_softmax", "avg")
+_STEMS = ("imagenet", "small")  # models/resnet.py STEMS
 _PREDICTION_TYPES = ("epsilon", "sample")
 
 
@@ -50,6 +51,8 @@ class PolicyConfig:
     # x, y), which keeps where things are in the image; "avg" is the plain 8*width-d pool.
     pool: str = "spatial_softmax"
     num_keypoints: int = 32
+    # "imagenet" (/32, the paper's) or "small" (/8: for low-resolution images, see models/resnet.py).
+    encoder_stem: str = "imagenet"
 
     def __post_init__(self) -> None:
         if not isinstance(self.cameras, tuple):
@@ -62,6 +65,8 @@ class PolicyConfig:
         _int_tuple("image_size", self.image_size, length=2)
         if self.pool not in _POOLS:
             raise ValueError(f"pool must be one of {_POOLS}, got {self.pool!r}")
+        if self.encoder_stem not in _STEMS:
+            raise ValueError(f"encoder_stem must be one of {_STEMS}, got {self.encoder_stem!r}")
         for name in (
             "state_dim",
             "action_dim",
@@ -85,8 +90,11 @@ class PolicyConfig:
 
     @property
     def image_feature_dim(self) -> int:
-        """Feature size of one camera: 2 * num_keypoints (spatial softmax) or 8 * encoder_width (avg)."""
-        return 2 * self.num_keypoints if self.pool == "spatial_softmax" else 8 * self.encoder_width
+        """Feature size of one camera: 2 * num_keypoints (spatial softmax), else the last stage's
+        channels: 8 * encoder_width ("imagenet" stem) or 4 * encoder_width ("small")."""
+        if self.pool == "spatial_softmax":
+            return 2 * self.num_keypoints
+        return (8 if self.encoder_stem == "imagenet" else 4) * self.encoder_width
 
     @property
     def obs_feature_dim(self) -> int:

@@ -23,7 +23,9 @@ class ObsEncoder(nn.Module):
         self.state_dim = config.state_dim
         self.backbones = nn.ModuleDict(
             {
-                cam: ResNet18GN(config.encoder_width, pool=config.pool, num_keypoints=config.num_keypoints)
+                cam: ResNet18GN(
+                    config.encoder_width, pool=config.pool, num_keypoints=config.num_keypoints, stem=config.encoder_stem
+                )
                 for cam in config.cameras
             }
         )

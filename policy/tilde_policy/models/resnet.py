@@ -51,24 +51,41 @@ class SpatialSoftmax(nn.Module):
         return torch.stack((ex, ey), dim=-1).reshape(n, -1)
 
 
+STEMS = ("imagenet", "small")
+
+
 class ResNet18GN(nn.Module):
     """ResNet18 trunk + pool: (N, 3, H, W) -> (N, out_dim). out_dim is 2 * num_keypoints with
-    the spatial softmax, 8 * width (512 at width 64) with the average pool."""
+    the spatial softmax, else the last stage's channels: 8 * width (512 at width 64) with the
+    "imagenet" stem, 4 * width with the "small" one (which drops the last stage)."""
 
-    def __init__(self, width: int = 64, in_channels: int = 3, pool: str = "avg", num_keypoints: int = 32) -> None:
+    def __init__(
+        self, width: int = 64, in_channels: int = 3, pool: str = "avg", num_keypoints: int = 32, stem: str = "imagenet"
+    ) -> None:
         super().__init__()
         if pool not in ("avg", "spatial_softmax"):
             raise ValueError(f"pool must be 'avg' or 'spatial_softmax', got {pool!r}")
-        self.out_dim = 8 * width if pool == "avg" else 2 * num_keypoints
-        self.stem = nn.Sequential(
-            nn.Conv2d(in_channels, width, 7, stride=2, padding=3, bias=False),
-            _norm(width),
-            nn.ReLU(inplace=True),
-            nn.MaxPool2d(3, stride=2, padding=1),
-        )
+        if stem not in STEMS:
+            raise ValueError(f"stem must be one of {STEMS}, got {stem!r}")
+        # "imagenet": 7x7 stride 2, a max-pool and four stages, /32 overall (a 96x128 image ends as a
+        # 3x4 map); "small": 3x3 stride 2, no pool, three stages, /8 overall, so a 48x64 image keeps a
+        # 6x8 map for the spatial softmax to localise on (rather than 2x2), at about 1.6x the cost.
+        mults = (1, 2, 4, 8) if stem == "imagenet" else (1, 2, 4)
+        self.out_dim = mults[-1] * width if pool == "avg" else 2 * num_keypoints
+        if stem == "imagenet":
+            self.stem = nn.Sequential(
+                nn.Conv2d(in_channels, width, 7, stride=2, padding=3, bias=False),
+                _norm(width),
+                nn.ReLU(inplace=True),
+                nn.MaxPool2d(3, stride=2, padding=1),
+            )
+        else:
+            self.stem = nn.Sequential(
+                nn.Conv2d(in_channels, width, 3, stride=2, padding=1, bias=False), _norm(width), nn.ReLU(inplace=True)
+            )
         stages: list[nn.Module] = []
         in_ch = width
-        for i, mult in enumerate((1, 2, 4, 8)):
+        for i, mult in enumerate(mults):
             out_ch = width * mult
             stride = 1 if i == 0 else 2
             stages.append(nn.Sequential(BasicBlock(in_ch, out_ch, stride), BasicBlock(out_ch, out_ch)))

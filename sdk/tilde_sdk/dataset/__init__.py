@@ -4,7 +4,7 @@ layout), its loader, and export to LeRobotDataset v3.0.
 See docs/recording-and-datasets.md.
 """
 
-from .build import BuildConfig, BuildReport, build_replay_buffer
+from .build import BuildConfig, BuildReport, build_replay_buffer, write_replay_buffer
 from .images import resize_frame
 from .lerobot import LeRobotExportConfig, export_lerobot
 from .replay_buffer import ReplayBuffer
@@ -20,4 +20,5 @@ __all__ = [
     "hold_indices",
     "resize_frame",
     "tick_times",
+    "write_replay_buffer",
 ]

@@ -274,3 +274,44 @@ def build_replay_buffer(recordings: Path | Sequence[Path], out: Path, config: Bu
         shutil.rmtree(out)
     partial.rename(out)
     return report
+
+
+def write_replay_buffer(
+    out: Path,
+    episodes: Sequence[dict[str, npt.NDArray[Any]]],
+    rate_hz: float,
+    episode_meta: Sequence[dict[str, Any]] | None = None,
+    overwrite: bool = False,
+) -> BuildReport:
+    """Episodes already on the tick grid (each a dict of equal-length columns: "state", "action",
+    "img_<camera>", ...) -> the same replay buffer `build_replay_buffer` writes. For data that is
+    not a recording, e.g. a simulator driven without boards."""
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out} exists (overwrite=False)")
+    if not episodes:
+        raise ValueError("no episodes to write")
+    metas = list(episode_meta) if episode_meta is not None else [{} for _ in episodes]
+    if len(metas) != len(episodes):
+        raise ValueError(f"{len(metas)} episode_meta entries for {len(episodes)} episodes")
+    partial = out.with_name(out.name + ".partial")
+    shutil.rmtree(partial, ignore_errors=True)
+    builder = _Builder(zarr.open_group(str(partial), mode="w", zarr_format=2), BuildConfig(rate_hz=rate_hz))
+    keys = sorted(episodes[0])
+    report = BuildReport(out)
+    for i, ep in enumerate(episodes):
+        if sorted(ep) != keys:
+            raise ValueError(f"episode {i} has columns {sorted(ep)}, episode 0 {keys}")
+        lengths = {k: len(v) for k, v in ep.items()}
+        if len(set(lengths.values())) != 1 or 0 in lengths.values():
+            raise ValueError(f"episode {i}: columns of unequal or zero length {lengths}")
+        for key in keys:
+            values = np.asarray(ep[key])
+            builder._array(key, values.shape[1:], values.dtype.str).append(values)
+        builder.ends.append((builder.ends[-1] if builder.ends else 0) + next(iter(lengths.values())))
+        report.episodes.append({"length": next(iter(lengths.values())), **metas[i]})
+    builder.cameras = [k[len("img_") :] for k in keys if k.startswith("img_")]
+    builder.finish(report.episodes, [])
+    shutil.rmtree(out, ignore_errors=True)
+    partial.rename(out)
+    return report

@@ -46,8 +46,7 @@ def sine_pose(centre_mm: float = 10.0, amplitude_mm: float = 4.0, base_hz: float
 
     def pose(t: float) -> list[float]:
         return [
-            centre_mm + amplitude_mm * math.sin(2 * math.pi * base_hz * (1 + 0.15 * j) * t + 0.7 * j)
-            for j in range(N)
+            centre_mm + amplitude_mm * math.sin(2 * math.pi * base_hz * (1 + 0.15 * j) * t + 0.7 * j) for j in range(N)
         ]
 
     return pose

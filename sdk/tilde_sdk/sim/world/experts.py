@@ -26,7 +26,8 @@ is the hard part: no fingertip can pass over the 20 mm block, and no single fing
    wrong way): the pushers back off and line up again (`realigns`).
 4. hand-over: at a segment's end (or when reach stalls the push: a new plan from the block's state,
    `replans`) the pushers back off along the line and the next segment lines up.
-5. retreat: once the block's centre is within `stop_mm` of the goal, the pushers back off; then hold.
+5. retreat: once the block's centre is within `stop_mm` of the goal, the pushers back off; then the
+   hand goes back to the rest pose (`home_after`) and holds.
 
 Noise (drawn per episode from the rng): push height, speeds, depth, gap, pair spacing, stop distance,
 start delay, a slow lateral wobble while pushing, the configuration and the way round. Fingertip paths
@@ -44,7 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ...geometry import N_FINGERS
-from ...kinematics import UnreachableError
+from ...kinematics import HandKinematics, UnreachableError
 from .tasks import BlockSlide
 from .world import World
 
@@ -73,15 +74,27 @@ class BlockSlideExpertConfig:
     park_z_mm: float = -45.0  # ...at this height (above the push, the tips' bottoms below the top is fine)
     retreat_mm: float = 8.0
     retreat_z_mm: float = -46.0
+    home_after: bool = True  # after the retreat, go back to the rest pose (else hold where it ended)
     align_tol_mm: float = 1.0  # the pushers are "lined up" within this of their approach point
     realign_mm: float = 2.0  # pushing, the block drifted this far off the line: line up again
-    rest_mm: float = 1.0  # joint travel of the rest pose the episodes start from
+    # The rest pose the episodes start from: each tip this far outward from its home, at this height,
+    # clear of a block anywhere within ~10 mm of the hand centre at any yaw.
+    # Which push configurations the planner may draw from: "any" (single fingers and pairs: the most
+    # modes), "pairs" or "singles".
+    modes: str = "any"
+    rest_out_mm: float = 8.0
+    rest_z_mm: float = -45.0
 
 
-def rest_joints(config: BlockSlideExpertConfig | None = None) -> F64:
-    """The rest pose (12 joint travels, mm): fingertips near home, above the table and clear of the block."""
+def rest_joints(config: BlockSlideExpertConfig | None = None, kinematics: HandKinematics | None = None) -> F64:
+    """The rest pose (12 joint travels, mm): fingertips out from home, above the table, clear of the block."""
     c = config if config is not None else BlockSlideExpertConfig()
-    return np.full(3 * N_FINGERS, c.rest_mm)
+    kin = kinematics if kinematics is not None else HandKinematics()
+    home = kin.home()
+    tips = home.copy()
+    tips[:, :2] += c.rest_out_mm * home[:, :2] / np.linalg.norm(home[:, :2], axis=1, keepdims=True)
+    tips[:, 2] = c.rest_z_mm
+    return kin.ik(tips).reshape(3 * N_FINGERS)
 
 
 @dataclass(frozen=True)
@@ -133,8 +146,9 @@ class BlockSlideExpert:
         self.wobble_phase = float(rng.uniform(0.0, 2.0 * math.pi))
         self.swing = float(rng.choice([-1.0, 1.0]))  # the approach passes left or right of the straight line
         self.goal: F64 = task.goal_mm.copy()
-        start = rest_joints(c) if start_joints_mm is None else np.asarray(start_joints_mm, dtype=np.float64)
+        start = rest_joints(c, self.kin) if start_joints_mm is None else np.asarray(start_joints_mm, dtype=np.float64)
         self._cmd: F64 = self.kin.fk(start)  # the commanded fingertips (4, 3), rate-limited
+        self._rest_tips: F64 = self.kin.fk(rest_joints(c, self.kin))
         self._joints: F64 = start.reshape(3 * N_FINGERS).copy()
         self.park: F64 = self._park_tips()
         self.start, _ = self._block()
@@ -248,7 +262,7 @@ class BlockSlideExpert:
         # Any two fingers, either on the push line's left: neighbours push a face side by side, the
         # fingers across the hand take over from the sides late in a push along a diagonal.
         pairs = [PushMode((f, g), (w, -w)) for f in range(N_FINGERS) for g in range(N_FINGERS) if f != g]
-        return singles + pairs
+        return {"any": singles + pairs, "pairs": pairs, "singles": singles}[self.c.modes]
 
     def _tips_for(self, mode: PushMode, pushers: F64) -> F64:
         tips = self.park.copy()
@@ -456,8 +470,15 @@ class BlockSlideExpert:
             tips[idx, :2] = self._retreat_from[:, :2] - self.c.retreat_mm * dp
             tips[idx, 2] = self.c.retreat_z_mm
             if float(np.max(np.linalg.norm(self._cmd[idx] - tips[idx], axis=-1))) < 0.2 or self._stalled_s > STALL_S:
-                self.phase = "hold"
+                self.phase = "home" if self.c.home_after else "hold"
+                self._stalled_s = 0.0
             return tips, self.approach_speed
+        if self.phase == "home":
+            # Back to the rest pose, where the episode began: "done" then looks nothing like a push in
+            # progress, so a policy tells the two apart by the hand's pose, not by a few mm of block.
+            if float(np.max(np.linalg.norm(self._cmd - self._rest_tips, axis=-1))) < 0.2 or self._stalled_s > STALL_S:
+                self.phase = "hold"
+            return self._rest_tips.copy(), self.approach_speed
         return self._cmd.copy(), 0.0
 
 

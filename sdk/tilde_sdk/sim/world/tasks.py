@@ -140,9 +140,13 @@ class Task(ABC):
 class BlockSlide(Task):
     """Slide a block across the table into a goal disc (translation in XY; yaw is free).
 
-    Reset: the block rests near the hand centre (within `start_radius_mm`, yaw `yaw_range_deg` about
-    the faces-toward-the-fingers orientation); the goal lies `goal_distance_mm` away in a uniformly
-    random direction, at most `goal_max_radius_mm` from the centre (inside the fingers' reach).
+    Two layouts. The default has a fixed goal region, `goal_xy_mm` (as in Push-T: the goal is part of
+    the scene, so a policy needs to see where the block is, not where the goal is): the block starts
+    anywhere in the box `start_x_mm` x `start_y_mm`, its yaw within `yaw_range_deg` of a face toward
+    the goal. With `goal_xy_mm=None` the goal is drawn per reset instead (goal-conditioned): the block
+    rests near the hand centre (within `start_radius_mm`, yaw `yaw_range_deg` about faces-toward-the-
+    fingers), the goal `goal_distance_mm` away in a uniformly random direction, at most
+    `goal_max_radius_mm` from the centre.
     Success: the block's centre within `tolerance_mm` of the goal in XY, still upright (tilt within
     `tilt_tolerance_deg`) and on the table (not lifted more than `lift_tolerance_mm`).
     """
@@ -160,6 +164,10 @@ class BlockSlide(Task):
         self,
         obj: ObjectSpec | None = None,
         *,
+        # The push runs along +x, the camera's wide axis, so the block stays in view start to goal.
+        goal_xy_mm: tuple[float, float] | None = (10.0, 0.0),
+        start_x_mm: tuple[float, float] = (-8.0, -3.0),
+        start_y_mm: tuple[float, float] = (-5.0, 5.0),
         start_radius_mm: float = 4.0,
         yaw_range_deg: float = 20.0,
         goal_distance_mm: tuple[float, float] = (12.0, 20.0),
@@ -169,6 +177,8 @@ class BlockSlide(Task):
         lift_tolerance_mm: float = 3.0,
     ) -> None:
         super().__init__(obj)
+        self.goal_xy_mm = goal_xy_mm
+        self.start_x_mm, self.start_y_mm = start_x_mm, start_y_mm
         self.start_radius_mm = start_radius_mm
         self.yaw_range_deg = yaw_range_deg
         self.goal_distance_mm = goal_distance_mm
@@ -202,6 +212,26 @@ class BlockSlide(Task):
         self._mocap = int(model.body_mocapid[self._id(mujoco.mjtObj.mjOBJ_BODY, "goal")])
 
     def reset(self, rng: np.random.Generator) -> None:
+        if self.goal_xy_mm is not None:
+            self.start_mm = np.array([rng.uniform(*self.start_x_mm), rng.uniform(*self.start_y_mm)])
+            goal = np.asarray(self.goal_xy_mm, dtype=np.float64)
+            to = goal - self.start_mm
+            # A face toward the goal: the box's local +y along the push, give or take the yaw range.
+            yaw = (
+                math.atan2(to[1], to[0])
+                - math.pi / 2.0
+                + math.radians(rng.uniform(-self.yaw_range_deg, self.yaw_range_deg))
+            )
+        else:
+            goal, yaw = self._random_goal(rng)
+        self.goal_mm = goal
+        q = self.data.qpos
+        q[self._qpos : self._qpos + 3] = (*(self.start_mm * MM), 0.5 * self.obj.height_mm * MM)
+        q[self._qpos + 3 : self._qpos + 7] = _yaw_quat(yaw)
+        self.data.qvel[self._dof : self._dof + 6] = 0.0
+        self.data.mocap_pos[self._mocap] = (*(goal * MM), 0.0002)
+
+    def _random_goal(self, rng: np.random.Generator) -> tuple[F64, float]:
         r = self.start_radius_mm * math.sqrt(rng.uniform())
         a = rng.uniform(0.0, 2.0 * math.pi)
         self.start_mm = np.array([r * math.cos(a), r * math.sin(a)])
@@ -211,15 +241,8 @@ class BlockSlide(Task):
             b = rng.uniform(0.0, 2.0 * math.pi)
             goal = self.start_mm + d * np.array([math.cos(b), math.sin(b)])
             if np.hypot(*goal) <= self.goal_max_radius_mm:
-                break
-        else:
-            raise RuntimeError(f"{self.name}: no goal within {self.goal_max_radius_mm} mm; widen the ranges")
-        self.goal_mm = goal
-        q = self.data.qpos
-        q[self._qpos : self._qpos + 3] = (*(self.start_mm * MM), 0.5 * self.obj.height_mm * MM)
-        q[self._qpos + 3 : self._qpos + 7] = _yaw_quat(yaw)
-        self.data.qvel[self._dof : self._dof + 6] = 0.0
-        self.data.mocap_pos[self._mocap] = (*(goal * MM), 0.0002)
+                return goal, yaw
+        raise RuntimeError(f"{self.name}: no goal within {self.goal_max_radius_mm} mm; widen the ranges")
 
     def block_pose(self) -> tuple[F64, float, float]:
         """(centre (3,) mm above the table, yaw rad, tilt rad) of the block, from qpos."""

@@ -1,0 +1,84 @@
+"""The evaluation suite's machinery (tilde_policy.evaluation): demonstrations and rollouts in the world
+without boards, a study's table written into docs/results.md between its markers."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
+from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, expert_for, table, train_and_score, write_results
+from tilde_policy.runner import load_policy
+from tilde_sdk.dataset import ReplayBuffer
+from tilde_sdk.sim.world import BlockSlide, World
+from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints
+
+
+def test_actuators_slew_and_clip_to_the_stroke() -> None:
+    a = Actuators(np.zeros(12), speed_mm_s=20.0, stroke_mm=20.0)
+    a.step(np.full(12, 5.0), 0.1)
+    assert np.allclose(a.position, 2.0)  # 20 mm/s for 0.1 s
+    for _ in range(20):
+        a.step(np.full(12, 99.0), 0.1)
+    assert np.allclose(a.position, 20.0)  # never past the stroke
+    a.step(np.full(12, -5.0), 10.0)
+    assert np.allclose(a.position, 0.0)
+
+
+def test_direct_config_checks_the_tick_ratio() -> None:
+    with pytest.raises(ValueError, match="whole multiple"):
+        DirectConfig(control_hz=50.0, rate_hz=20.0)
+
+
+def test_direct_demos_are_expert_episodes_in_the_replay_buffer_layout(tmp_path: Path) -> None:
+    cfg = DirectConfig(episode_time_s=5.0)
+    world = World(BlockSlide())
+    d = record_direct(world, lambda w, r, s: BlockSlideExpert(w, r, start_joints_mm=s), 2, 0, tmp_path / "d.zarr",
+                      rest_joints(), cfg, keep_failed=True)  # fmt: skip
+    assert len(d.success) == 2 and d.kept == 2 and all(d.success)  # the expert solves these resets
+    rb = ReplayBuffer(d.path)
+    assert rb.rate_hz == 20.0 and rb.cameras == ["in_hand"]
+    assert list(rb.episode_lengths) == [100, 100]  # 5 s at 20 Hz
+    ep = rb.get_episode(0)
+    assert ep["img_in_hand"].shape == (100, 48, 64, 3) and ep["img_in_hand"].std() > 5.0
+    # The state follows the action (the expert's command) with the actuators' lag, and moves.
+    assert np.ptp(ep["state"], axis=0).max() > 5.0
+    assert np.abs(ep["action"][1:] - ep["state"][1:]).max() < 5.0
+
+
+def test_a_study_trains_scores_and_writes_its_table(tmp_path: Path) -> None:
+    cfg = SuiteConfig(n_demos=2, n_eval=2, eval_time_s=1.0, out=tmp_path)
+    cfg = replace(cfg, train=replace(cfg.train, train_steps=2, batch_size=4))
+    data = record_direct(World(BlockSlide()), lambda w, r, s: BlockSlideExpert(w, r, start_joints_mm=s), 2, 0,
+                         tmp_path / "block_slide_n2_s0.zarr", rest_joints(), DirectConfig(episode_time_s=3.0),
+                         keep_failed=True).path  # fmt: skip
+    for arm in (Arm("dp"), Arm("bc", camera=False), Arm("ibc")):
+        ckpt, s = train_and_score(arm, data, 2, cfg, 0, tmp_path / arm.policy, log=lambda _m: None)
+        assert ckpt.exists() and s.episodes == 2 and s.n_demos == 2 and 0 <= s.successes <= 2
+        assert np.isfinite(s.mean_distance_mm)
+    lp = load_policy(ckpt)
+    r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 0.5, keep_frames=True)
+    assert isinstance(r.success, bool) and len(r.frames) == 5  # one per 0.1 s policy step
+    assert r.correction is None
+    # DAgger: the person (the expert) takes over from an untrained policy after 0.5 s and solves it;
+    # the correction is recorded at 20 Hz from the takeover on.
+    r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 6.5, takeover_s=0.5, expert=expert_for("pairs"))
+    assert r.correction is not None and r.correction_success and r.success
+    assert {k: v.shape[0] for k, v in r.correction.items()} == {"state": 120, "action": 120, "img_in_hand": 120}
+
+
+def test_results_block_is_replaced_between_its_markers(tmp_path: Path) -> None:
+    md = tmp_path / "results.md"
+    md.write_text("# Results\n\nintro\n\n<!-- study:ablation -->\nold\n<!-- /study:ablation -->\n\ntail\n")
+    scores = [Score("DP state+camera", 40, 0, 19, 20, 1.2, 300.0), Score("BC state only", 40, 0, 3, 20, 6.0, 50.0)]
+    write_results("ablation", scores, "python -m tilde_policy.evaluation ablation", md)
+    text = md.read_text()
+    assert "old" not in text and text.startswith("# Results\n\nintro") and text.rstrip().endswith("tail")
+    assert "| DP state+camera | 19/20 (95%) | 19/20 | 1.2 |" in text
+    write_results("robustness", [replace(scores[0], condition="nominal")], "cmd", md)
+    assert "<!-- study:robustness -->" in md.read_text() and "| nominal | 19/20 (95%) | 1.2 |" in table(
+        "robustness", [replace(scores[0], condition="nominal")]
+    )

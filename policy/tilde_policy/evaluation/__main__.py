@@ -1,0 +1,37 @@
+"""`python -m tilde_policy.evaluation STUDY [...]`: run one study of the evaluation suite (suite.py)."""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from dataclasses import replace
+
+from tilde_policy.evaluation.suite import STUDIES, SuiteConfig, run
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog="python -m tilde_policy.evaluation", description=__doc__)
+    ap.add_argument("study", choices=[*STUDIES, "all"])
+    ap.add_argument("--demos", type=int, default=SuiteConfig.n_demos, help="demonstrations (ablation, robustness)")
+    ap.add_argument("--eval", type=int, default=SuiteConfig.n_eval, help="evaluation episodes per policy")
+    ap.add_argument("--train-steps", type=int, default=SuiteConfig.train.train_steps)
+    ap.add_argument("--seeds", type=int, default=None, help="training seeds (ablation 1, efficiency 5)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=None, help="efficiency: numbers of demonstrations")
+    a = ap.parse_args(argv)
+    base = SuiteConfig()
+    cfg = replace(base, n_demos=a.demos, n_eval=a.eval, train=replace(base.train, train_steps=a.train_steps))
+    command = "python -m tilde_policy.evaluation " + shlex.join(argv)
+    for study in STUDIES if a.study == "all" else [a.study]:
+        kw: dict[str, object] = {}
+        if a.seeds is not None and study in ("ablation", "efficiency"):
+            kw["seeds"] = tuple(range(a.seeds))
+        if a.sizes is not None and study == "efficiency":
+            kw["sizes"] = tuple(a.sizes)
+        run(study, cfg, command, **kw)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
