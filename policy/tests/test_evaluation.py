@@ -3,12 +3,14 @@ without boards, a study's table written into docs/results.md between its markers
 
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tilde_policy.evaluation.__main__ import main as evaluation_main
 from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
 from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, expert_for, table, train_and_score, write_results
 from tilde_policy.runner import load_policy
@@ -17,15 +19,15 @@ from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints
 
 
-def test_actuators_slew_and_clip_to_the_stroke() -> None:
-    a = Actuators(np.zeros(12), speed_mm_s=20.0, stroke_mm=20.0)
+def test_actuators_slew_and_clip_to_the_board_limits() -> None:
+    a = Actuators(np.zeros(12), speed_mm_s=20.0)
     a.step(np.full(12, 5.0), 0.1)
     assert np.allclose(a.position, 2.0)  # 20 mm/s for 0.1 s
     for _ in range(20):
         a.step(np.full(12, 99.0), 0.1)
-    assert np.allclose(a.position, 20.0)  # never past the stroke
+    assert np.allclose(a.position, 19.0)  # the stock board's TARGET_MAX_UM, as the firmware clips
     a.step(np.full(12, -5.0), 10.0)
-    assert np.allclose(a.position, 0.0)
+    assert np.allclose(a.position, 1.0)
 
 
 def test_direct_config_checks_the_tick_ratio() -> None:
@@ -82,3 +84,29 @@ def test_results_block_is_replaced_between_its_markers(tmp_path: Path) -> None:
     assert "<!-- study:robustness -->" in md.read_text() and "| nominal | 19/20 (95%) | 1.2 |" in table(
         "robustness", [replace(scores[0], condition="nominal")]
     )
+
+
+def test_the_cli_runs_a_whole_study_into_its_table(tmp_path: Path) -> None:
+    """`python -m tilde_policy.evaluation ablation` end to end at toy sizes: six arms trained and
+    scored, the table written (into a scratch copy, not docs/results.md), the figures in JSON."""
+    md = tmp_path / "results.md"
+    md.write_text("# Results\n\n<!-- study:ablation -->\n(not run yet)\n<!-- /study:ablation -->\n")
+    args = [
+        "ablation",
+        "--demos",
+        "2",
+        "--eval",
+        "1",
+        "--train-steps",
+        "1",
+        "--out",
+        str(tmp_path),
+        "--results",
+        str(md),
+    ]
+    assert evaluation_main(args) == 0
+    text = md.read_text()
+    assert "(not run yet)" not in text and "Command: `python -m tilde_policy.evaluation ablation --demos 2" in text
+    for arm in ("DP state only", "DP state+camera", "BC state only", "BC state+camera", "IBC state only"):
+        assert f"| {arm} | " in text
+    assert len(json.loads((tmp_path / "ablation.json").read_text())) == 6

@@ -9,7 +9,8 @@ from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints, run_expert_in_world
 
 N_RESETS = 20
-# Measured (fixed goal, the default layout): 30/30 of seeds 0-29 with 7 s episodes. Random goals
+# Measured (fixed goal, the default layout): 40/40 of seeds 0-39 with 6 s episodes (board limits
+# 1-19 mm, replanning after two line-ups). Random goals
 # (goal_xy_mm=None): 18/20 of seeds 0-19, 56/60 (93 %) of 0-59 with 8 s episodes; its failures are
 # diagonal pushes to goals near the edge of reach, left 4-8 mm short. The bars sit below the measured
 # figures, far above a mover that does not push the block where it should (0 %).

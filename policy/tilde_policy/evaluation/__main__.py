@@ -6,6 +6,7 @@ import argparse
 import shlex
 import sys
 from dataclasses import replace
+from pathlib import Path
 
 from tilde_policy.evaluation.suite import STUDIES, SuiteConfig, run
 
@@ -14,14 +15,17 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(prog="python -m tilde_policy.evaluation", description=__doc__)
     ap.add_argument("study", choices=[*STUDIES, "all"])
-    ap.add_argument("--demos", type=int, default=SuiteConfig.n_demos, help="demonstrations (ablation, robustness)")
-    ap.add_argument("--eval", type=int, default=SuiteConfig.n_eval, help="evaluation episodes per policy")
-    ap.add_argument("--train-steps", type=int, default=SuiteConfig.train.train_steps)
+    base = SuiteConfig()
+    ap.add_argument("--demos", type=int, default=base.n_demos, help="demonstrations (ablation, robustness, dagger)")
+    ap.add_argument("--eval", type=int, default=base.n_eval, help="evaluation episodes per policy")
+    ap.add_argument("--train-steps", type=int, default=base.train.train_steps)
     ap.add_argument("--seeds", type=int, default=None, help="training seeds (ablation 1, efficiency 5)")
     ap.add_argument("--sizes", type=int, nargs="+", default=None, help="efficiency: numbers of demonstrations")
+    ap.add_argument("--out", type=Path, default=base.out, help="data, runs and <study>.json")
+    ap.add_argument("--results", type=Path, default=base.results, help="the markdown the tables go into")
     a = ap.parse_args(argv)
-    base = SuiteConfig()
-    cfg = replace(base, n_demos=a.demos, n_eval=a.eval, train=replace(base.train, train_steps=a.train_steps))
+    train = replace(base.train, train_steps=a.train_steps)
+    cfg = replace(base, n_demos=a.demos, n_eval=a.eval, train=train, out=a.out, results=a.results)
     command = "python -m tilde_policy.evaluation " + shlex.join(argv)
     for study in STUDIES if a.study == "all" else [a.study]:
         kw: dict[str, object] = {}

@@ -28,6 +28,7 @@ from tilde_policy.runner.chunk import ActionChunk
 from tilde_policy.runner.inference import infer_actions
 from tilde_policy.runner.observation import Observation
 from tilde_sdk.dataset import resize_frame, write_replay_buffer
+from tilde_sdk.deltahand import DEFAULT_LIMITS_MM
 from tilde_sdk.sim.world import InHandCamera, World
 
 F64 = npt.NDArray[np.float64]
@@ -60,16 +61,19 @@ class DirectConfig:
 
 
 class Actuators:
-    """Twelve joints, each slewing toward its target at a bounded speed (mm, mm/s)."""
+    """Twelve joints, each slewing toward its target at a bounded speed (mm, mm/s), the target
+    clipped to the board's limits as the firmware clips it (default: the stock board's)."""
 
-    def __init__(self, start_mm: npt.ArrayLike, speed_mm_s: float, stroke_mm: float) -> None:
+    def __init__(
+        self, start_mm: npt.ArrayLike, speed_mm_s: float, limits_mm: tuple[float, float] = DEFAULT_LIMITS_MM
+    ) -> None:
         self.position: F64 = np.array(start_mm, dtype=np.float64).reshape(12)
-        self.speed, self.stroke = speed_mm_s, stroke_mm
+        self.speed, self.limits = speed_mm_s, limits_mm
 
     def step(self, target_mm: npt.ArrayLike, dt: float) -> F64:
-        """Move toward the target (clipped to the stroke, as the board clips) for `dt` s."""
+        """Move toward the (clipped) target for `dt` s."""
         lim = self.speed * dt
-        want = np.clip(np.asarray(target_mm, dtype=np.float64), 0.0, self.stroke)
+        want = np.clip(np.asarray(target_mm, dtype=np.float64), *self.limits)
         self.position += np.clip(want - self.position, -lim, lim)
         return self.position
 
@@ -105,7 +109,7 @@ def record_direct(
             rng = np.random.default_rng(seed + i)
             world.reset(rng, joints_mm=rest_mm)
             ex = expert(world, rng, rest_mm.copy())
-            act = Actuators(rest_mm, c.joint_speed_mm_s, world.kinematics.geometry.stroke_mm)
+            act = Actuators(rest_mm, c.joint_speed_mm_s)
             noise = np.random.default_rng(seed + i + 7_777_777)
             cols: dict[str, list[npt.NDArray[np.generic]]] = {"state": [], "action": [], "img_" + CAMERA: []}
             for k in range(round(c.episode_time_s * c.control_hz)):
@@ -174,7 +178,7 @@ def rollout(
     pcfg = lp.policy.config
     dt, step_s = 1.0 / c.control_hz, lp.step_s
     per_step = round(step_s * c.control_hz)
-    act = Actuators(start, c.joint_speed_mm_s, world.kinematics.geometry.stroke_mm)
+    act = Actuators(start, c.joint_speed_mm_s)
     gen = torch.Generator().manual_seed(generator_seed)
     noise = np.random.default_rng(seed + 7_777_777)
     history: list[Observation] = []

@@ -48,6 +48,7 @@ class SuiteConfig:
     train: DemoConfig = field(default_factory=DemoConfig)
     direct: DirectConfig = field(default_factory=DirectConfig)
     out: Path = OUT
+    results: Path = RESULTS_MD  # the markdown the tables go into
 
 
 @dataclass(frozen=True)
@@ -284,6 +285,6 @@ def run(study: str, cfg: SuiteConfig, command: str, **kw: Any) -> list[Score]:
     scores = STUDIES[study](cfg, **kw)
     cfg.out.mkdir(parents=True, exist_ok=True)
     (cfg.out / f"{study}.json").write_text(json.dumps([asdict(s) for s in scores], indent=1))
-    write_results(study, scores, command)
+    write_results(study, scores, command, cfg.results)
     print(table(study, scores))
     return scores

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
 from ...kinematics import HandKinematics, UnreachableError
 from .tasks import BlockSlide
@@ -53,6 +54,7 @@ F64 = npt.NDArray[np.float64]
 # Plans must reach this much further along the push than the nominal push target: the block turns
 # and drifts off the line, so its real path needs slack.
 PLAN_MARGIN_MM = 3.0
+MAX_REALIGNS = 2  # line-ups in one segment before it gives up and replans (a block that keeps drifting)
 STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see _desired)
 
 
@@ -127,6 +129,8 @@ class BlockSlideExpert:
             raise TypeError(f"BlockSlideExpert needs a BlockSlide world, got {type(task).__name__}")
         self.world, self.task = world, task
         self.kin = world.kinematics
+        # Plans stay inside the stock board's target limits: the firmware clips beyond them (19 mm).
+        self.limits: tuple[float, float] = DEFAULT_LIMITS_MM
         self.c = c = config if config is not None else BlockSlideExpertConfig()
         self.tip_r = world.config.tip.radius_mm
 
@@ -163,6 +167,7 @@ class BlockSlideExpert:
         self.plan = self._plan(rng)
         self.segment = 0
         self.realigns = 0
+        self._seg_realigns = 0
         self.phase = "wait"
         self._t_last: float | None = None
         self._t_phase = 0.0
@@ -270,8 +275,17 @@ class BlockSlideExpert:
             tips[f] = pushers[k]
         return tips
 
+    def _ik(self, tips: F64) -> F64 | None:
+        """Joints for `tips` within the board's target limits, or None (the board would clip them)."""
+        try:
+            j = self.kin.ik(tips)
+        except UnreachableError:
+            return None
+        lo, hi = self.limits
+        return j if bool(np.all((j >= lo - 1e-9) & (j <= hi + 1e-9))) else None
+
     def _reachable(self, tips: F64) -> bool:
-        return not self.kin.workspace_check(tips)
+        return not self.kin.workspace_check(tips) and self._ik(tips) is not None
 
     def _sane(self, mode: PushMode, approach: F64) -> bool:
         """Each pusher is nearer its own place on the line than the other's (no crossing over)."""
@@ -389,12 +403,10 @@ class BlockSlideExpert:
         """Command `tips`, or as far towards them from the last command as reach allows."""
         for frac in (1.0, 0.5, 0.25, 0.1):
             cand = self._cmd + frac * (tips - self._cmd)
-            try:
-                self._joints = self.kin.ik(cand)
-            except UnreachableError:
-                continue
-            self._cmd = cand
-            return
+            j = self._ik(cand)
+            if j is not None:
+                self._joints, self._cmd = j.reshape(3 * N_FINGERS), cand
+                return
 
     def _progress(self, centre: F64) -> float:
         return float((centre - self.start) @ self.d0) / max(self.dist0, 1e-9)
@@ -442,8 +454,12 @@ class BlockSlideExpert:
                 off = float(np.max(np.abs((self._cmd[idx, :2] - target[:, :2]) @ n)))
                 if off <= self.c.realign_mm:
                     return self._tips_for(mode, target), self.push_speed
-                self.phase = "approach"
                 self.realigns += 1
+                self._seg_realigns += 1
+                if self._seg_realigns > MAX_REALIGNS:  # this configuration cannot hold the line: replan
+                    self.phase, self._replan = "handover", True
+                    return self._cmd.copy(), self.approach_speed
+                self.phase = "approach"
                 return self._tips_for(mode, self._push_tips(mode, centre, yaw, dp, self.gap)), self.approach_speed
         if self.phase == "handover":
             # Back off along the line first (clear of the next pushers), then the next segment lines up.
@@ -460,6 +476,7 @@ class BlockSlideExpert:
                     self.d0 = d.copy()
                     self.plan = self.plan[: self.segment + 1] + self._plan(self._rng, exclude=mode)
                 self.segment += 1
+                self._seg_realigns = 0
                 self.phase = "approach"
                 nxt = list(self.plan[self.segment][0].fingers)
                 keep = [f for f in idx if f not in nxt]
