@@ -146,6 +146,16 @@ class TwinReader:
         self.port.close()
 
 
+def _slope(points: list[tuple[float, int]]) -> float:
+    """Least-squares slope of (x, y) points."""
+    n = len(points)
+    assert n >= 10, f"only {n} samples in the window"
+    mx = sum(x for x, _ in points) / n
+    my = sum(y for _, y in points) / n
+    sxx = sum((x - mx) ** 2 for x, _ in points)
+    return sum((x - mx) * (y - my) for x, y in points) / sxx
+
+
 def test_twin_mode_forwards_targets_at_rate_while_the_host_stream_goes_on(
     telehand: TeleHandRig, telehand_device: Device
 ) -> None:
@@ -162,15 +172,16 @@ def test_twin_mode_forwards_targets_at_rate_while_the_host_stream_goes_on(
         telehand.wait_sim_us(100_000)
         twin.pump()
         twin.frames.clear()
-        host_before = dev.link.streams["SLIDERS"].frames
+        # Rates are slopes of frame count against simulated time, fitted over the window's
+        # last 80 %: a backlog in the pty at the start, or a constant lag, then drops out.
+        samples: list[tuple[float, int, int]] = []
         t0 = sim.time_us()
-        t0_frames = len(twin.frames)
-        while sim.time_us() - t0 < 2_000_000:
+        while (now := sim.time_us()) - t0 < 2_000_000:
             twin.pump()
-        dt = (sim.time_us() - t0) / 1e6
-        twin.pump()
-        rate = (len(twin.frames) - t0_frames) / dt
-        host_rate = (dev.link.streams["SLIDERS"].frames - host_before) / dt
+            samples.append((now / 1e6, len(twin.frames), dev.link.streams["SLIDERS"].frames))
+        steady = samples[len(samples) // 5 :]
+        rate = _slope([(t, n) for t, n, _ in steady])
+        host_rate = _slope([(t, h) for t, _, h in steady])
         twin_hz = m.PARAMS[int(m.ParamId.TWIN_HZ)].default
         host_hz = m.PARAMS[int(m.ParamId.SLIDERS_TWIN_HZ)].default
         assert rate == pytest.approx(twin_hz, rel=0.03), f"twin rate {rate:.1f} Hz"

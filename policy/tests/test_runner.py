@@ -286,10 +286,12 @@ def test_a_frozen_camera_stops_the_hand_holding_its_pose(hand: DeltaHand) -> Non
     settle(hand, 10.0)
     lp = with_camera(np.linspace(10.0, 16.0, H)[:, None].repeat(12, 1))
     cam = FreezableCamera()
-    runner = PolicyRunner(lp, hand, {"in_hand": cam}, RunnerConfig(control_hz=50.0, max_frame_age_s=0.2))
+    # A generous state age: only the camera may stop this run, even on a loaded machine.
+    config = RunnerConfig(control_hz=50.0, max_frame_age_s=0.2, max_state_age_s=2.0)
+    runner = PolicyRunner(lp, hand, {"in_hand": cam}, config)
     runner.start()
     time.sleep(0.6)
-    assert runner.running
+    assert runner.running, runner.wait(timeout=0.0)
     cam.frozen_at = time.monotonic()
     res = runner.wait(timeout=3.0)
     assert res is not None and res.stop_reason == "stale_camera" and res.held, res
