@@ -12,11 +12,12 @@ import pytest
 
 from tilde_policy.evaluation.__main__ import main as evaluation_main
 from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
-from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, expert_for, table, train_and_score, write_results
+from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, table, train_and_score, write_results
+from tilde_policy.evaluation.task_specs import TASK_SPECS, task_spec
 from tilde_policy.runner import load_policy
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints
+from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
 
 
 def test_actuators_slew_and_clip_to_the_board_limits() -> None:
@@ -60,37 +61,47 @@ def test_a_study_trains_scores_and_writes_its_table(tmp_path: Path) -> None:
     for arm in (Arm("dp"), Arm("bc", camera=False), Arm("ibc")):
         ckpt, s = train_and_score(arm, data, 2, cfg, 0, tmp_path / arm.policy, log=lambda _m: None)
         assert ckpt.exists() and s.episodes == 2 and s.n_demos == 2 and 0 <= s.successes <= 2
-        assert np.isfinite(s.mean_distance_mm)
+        assert np.isfinite(s.mean_error) and s.task == "block_slide"
     lp = load_policy(ckpt)
     r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 0.5, keep_frames=True)
     assert isinstance(r.success, bool) and len(r.frames) == 5  # one per 0.1 s policy step
     assert r.correction is None
+
     # DAgger: the person (the expert) takes over from an untrained policy after 0.5 s and solves it;
     # the correction is recorded at 20 Hz from the takeover on.
-    r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 6.5, takeover_s=0.5, expert=expert_for("pairs"))
+    def person(w: World, r: np.random.Generator, s: np.ndarray) -> BlockSlideExpert:
+        return BlockSlideExpert(w, r, BlockSlideExpertConfig(modes="pairs"), s)
+
+    r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 6.5, takeover_s=0.5, expert=person)
     assert r.correction is not None and r.correction_success and r.success
     assert {k: v.shape[0] for k, v in r.correction.items()} == {"state": 120, "action": 120, "img_in_hand": 120}
 
 
 def test_results_block_is_replaced_between_its_markers(tmp_path: Path) -> None:
     md = tmp_path / "results.md"
-    md.write_text("# Results\n\nintro\n\n<!-- study:ablation -->\nold\n<!-- /study:ablation -->\n\ntail\n")
+    md.write_text(
+        "# Results\n\nintro\n\n<!-- study:ablation:block_slide -->\nold\n<!-- /study:ablation:block_slide -->\n\ntail\n"
+    )
     scores = [Score("DP state+camera", 40, 0, 19, 20, 1.2, 300.0), Score("BC state only", 40, 0, 3, 20, 6.0, 50.0)]
     write_results("ablation", scores, "python -m tilde_policy.evaluation ablation", md)
     text = md.read_text()
     assert "old" not in text and text.startswith("# Results\n\nintro") and text.rstrip().endswith("tail")
     assert "| DP state+camera | 19/20 (95%) | 19/20 | 1.2 |" in text
     write_results("robustness", [replace(scores[0], condition="nominal")], "cmd", md)
-    assert "<!-- study:robustness -->" in md.read_text() and "| nominal | 19/20 (95%) | 1.2 |" in table(
-        "robustness", [replace(scores[0], condition="nominal")]
-    )
+    write_results("ablation", scores[:1], "cmd", md, task="cap_twist")  # its own block, the first one kept
+    text = md.read_text()
+    assert "<!-- study:robustness:block_slide -->" in text and "<!-- study:ablation:cap_twist -->" in text
+    assert "mean angle error (deg)" in text and "| BC state only | 3/20 (15%) | 3/20 | 6.0 |" in text
+    assert "| nominal | 19/20 (95%) | 1.2 |" in table("robustness", [replace(scores[0], condition="nominal")])
 
 
 def test_the_cli_runs_a_whole_study_into_its_table(tmp_path: Path) -> None:
     """`python -m tilde_policy.evaluation ablation` end to end at toy sizes: six arms trained and
     scored, the table written (into a scratch copy, not docs/results.md), the figures in JSON."""
     md = tmp_path / "results.md"
-    md.write_text("# Results\n\n<!-- study:ablation -->\n(not run yet)\n<!-- /study:ablation -->\n")
+    md.write_text(
+        "# Results\n\n<!-- study:ablation:block_slide -->\n(not run yet)\n<!-- /study:ablation:block_slide -->\n"
+    )
     args = [
         "ablation",
         "--demos",
@@ -109,4 +120,31 @@ def test_the_cli_runs_a_whole_study_into_its_table(tmp_path: Path) -> None:
     assert "(not run yet)" not in text and "Command: `python -m tilde_policy.evaluation ablation --demos 2" in text
     for arm in ("DP state only", "DP state+camera", "BC state only", "BC state+camera", "IBC state only"):
         assert f"| {arm} | " in text
-    assert len(json.loads((tmp_path / "ablation.json").read_text())) == 6
+    assert len(json.loads((tmp_path / "block_slide" / "ablation.json").read_text())) == 6
+
+
+def test_every_task_spec_builds_its_world_and_expert() -> None:
+    """Each task the suite knows: its world builds (train and held-out objects), its expert starts from
+    the rest pose, and its error figure is among the task's info()."""
+    for name, spec in TASK_SPECS.items():
+        for obj in (None, *spec.test_objects):
+            world = World(spec.task(obj))
+            rest = spec.rest()
+            world.reset(np.random.default_rng(0), joints_mm=rest)
+            expert = spec.expert()(world, np.random.default_rng(0), rest)
+            assert np.asarray(expert.joints(0.0)).shape == (12,), name
+            assert world.task is not None and np.isfinite(spec.error(world.task.info())), name
+    with pytest.raises(ValueError, match="unknown task 'push_t'"):
+        task_spec("push_t")
+    with pytest.raises(ValueError, match="unknown task"):
+        SuiteConfig(task="push_t")
+
+
+def test_the_cli_runs_a_cap_twist_study(tmp_path: Path) -> None:
+    md = tmp_path / "results.md"
+    args = ["robustness", "--task", "cap_twist", "--demos", "1", "--eval", "1", "--train-steps", "1"]
+    assert evaluation_main([*args, "--out", str(tmp_path), "--results", str(md)]) == 0
+    text = md.read_text()
+    assert "<!-- study:robustness:cap_twist -->" in text and "held-out object cap24" in text
+    rows = json.loads((tmp_path / "cap_twist" / "robustness.json").read_text())
+    assert len(rows) == 3 + len(TASK_SPECS["cap_twist"].test_objects) and all(r["task"] == "cap_twist" for r in rows)

@@ -10,13 +10,15 @@
    by the task's check at the end of each episode (`world.task.success()` after `eval_time_s`);
 5. print the success rate; write plots and an mp4 of a few evaluation episodes to the output folder.
 
-    python -m tilde_policy.world_demo [--demos 40] [--train-steps 3000] [--eval 20] [--out build/world_demo]
+    python -m tilde_policy.world_demo [--demos 50] [--train-steps 3000] [--eval 20] [--out build/world_demo]
+    python -m tilde_policy.world_demo --checkpoint CKPT --out build/world_eval   # stage 4 alone
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import shutil
 import sys
 import threading
@@ -64,7 +66,7 @@ DEMO_SEED, EVAL_SEED = 0, 100_000  # evaluation resets never seen in the demonst
 class DemoConfig:
     """The pipeline's sizes. The defaults are the full run; the CI smoke test shrinks them."""
 
-    n_demos: int = 40
+    n_demos: int = 50  # the issue allows <= 50
     train_steps: int = 3000
     n_eval: int = 20
     episode_time_s: float = 6.0  # the expert is done in 2-4 s (6 s at worst, world only)
@@ -98,6 +100,9 @@ class EvalEpisode:
     first_success_s: float | None  # first time the task's check passed within the episode
     distance_mm: float  # block centre to goal at the end
     stop_reason: str
+    closest_mm: float = float("nan")  # the nearest the block came to the goal within the episode
+    world_realtime: float = float("nan")  # simulated s per wall s (below 1: the world fell behind)
+    latency_ms_p95: float = float("nan")  # the runner's observation-to-chunk latency
 
 
 @dataclass
@@ -386,9 +391,12 @@ def evaluate(
             # loaded machine) must not make the reset put a tip inside the block.
             world.reset(np.random.default_rng(seed), joints_mm=rest)
             first: list[float] = []
+            closest = [math.inf]
             t0 = world.time
 
-            def check(t0: float = t0, first: list[float] = first) -> None:
+            def check(t0: float = t0, first: list[float] = first, closest: list[float] = closest) -> None:
+                if world.task is not None:
+                    closest[0] = min(closest[0], world.task.info()["distance_mm"])
                 if not first and world.success():
                     first.append(world.time - t0)
 
@@ -397,14 +405,21 @@ def evaluate(
             frames: list[npt.NDArray[np.uint8]] = []
             with _frames_grabbed(cam, frames, 15.0, k < cfg.n_videos):
                 runner = PolicyRunner(lp, hand, {CAMERA: cam}, RunnerConfig(control_hz=50.0, seed=cfg.seed + k))
+                wall0, sim0 = time.monotonic(), world.time
                 res = runner.run(duration_s=cfg.eval_time_s)
+                realtime = (world.time - sim0) / max(1e-9, time.monotonic() - wall0)
             follower.on_step = None
             with world.lock:
                 ok = world.success()
                 dist = world.task.info()["distance_mm"] if world.task is not None else float("nan")
             if frames:
                 video_frames.append(frames)
-            out.append(EvalEpisode(seed, bool(ok), first[0] if first else None, dist, res.stop_reason))
+            out.append(
+                EvalEpisode(
+                    seed, bool(ok), first[0] if first else None, dist, res.stop_reason, closest[0], realtime,
+                    res.stats.latency_ms_p95,
+                )
+            )  # fmt: skip
             n_ok = sum(e.success for e in out)
             bar.update(task, advance=1, info=f"success {n_ok}/{len(out)}  last {dist:.1f} mm")
     return out
@@ -594,6 +609,35 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     return res
 
 
+def evaluate_checkpoint(ckpt: Path, out: Path, cfg: DemoConfig | None = None, con: Console | None = None) -> DemoResult:
+    """Stage 4 and the figures alone: a trained checkpoint, K closed-loop episodes on a fresh rig and
+    world, results under `out` (removed first)."""
+    cfg = cfg if cfg is not None else DemoConfig()
+    con = con if con is not None else Console(highlight=False)
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    shutil.rmtree(out, ignore_errors=True)
+    out.mkdir(parents=True)
+    res = DemoResult(out, checkpoint=ckpt)
+    t = time.perf_counter()
+    con.print(f"[bold]evaluation[/] of {ckpt}: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner")
+    lp = load_policy(ckpt)
+    videos: list[list[npt.NDArray[np.uint8]]] = []
+    with rig_and_world(out / "rig_eval", World(BlockSlide())) as (rig, _tele, hand, follower, cam):
+        rig.operator.pause()
+        hand.position_mode()
+        res.evaluation = evaluate(lp, hand, follower.world, follower, cam, cfg, con, videos)
+    res.times_s["evaluate"] = time.perf_counter() - t
+    if videos:
+        res.video = write_video(videos, out / "evaluation.mp4")
+    res.plot = write_plot(res, [], out / "evaluation.png")
+    summary = {"checkpoint": str(ckpt), "config": asdict(cfg), "success_rate": res.success_rate,
+               "evaluation": [asdict(e) for e in res.evaluation], "times_s": res.times_s}  # fmt: skip
+    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
+    n_ok = sum(e.success for e in res.evaluation)
+    con.print(f"      [bold]Block Slide success {res.success_rate:.0%} ({n_ok}/{len(res.evaluation)})[/]; {out}")
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     d = DemoConfig()
@@ -604,6 +648,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval-time", type=float, default=d.eval_time_s)
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--out", type=Path, default=REPO_ROOT / "build" / "world_demo")
+    ap.add_argument("--checkpoint", type=Path, help="only evaluate this trained checkpoint (stage 4 and figures)")
     a = ap.parse_args(argv)
     cfg = DemoConfig(
         n_demos=a.demos,
@@ -614,7 +659,7 @@ def main(argv: list[str] | None = None) -> int:
         seed=a.seed,
     )
     con = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
-    res = run_demo(a.out, cfg, con)
+    res = evaluate_checkpoint(a.checkpoint, a.out, cfg, con) if a.checkpoint else run_demo(a.out, cfg, con)
     return 0 if res.evaluation else 1
 
 

@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from tilde_policy.evaluation.suite import STUDIES, SuiteConfig, run
+from tilde_policy.evaluation.task_specs import TASK_SPECS
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -16,6 +17,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tilde_policy.evaluation", description=__doc__)
     ap.add_argument("study", choices=[*STUDIES, "all"])
     base = SuiteConfig()
+    ap.add_argument("--task", choices=list(TASK_SPECS), default=base.task, help="the world task")
     ap.add_argument("--demos", type=int, default=base.n_demos, help="demonstrations (ablation, robustness, dagger)")
     ap.add_argument("--eval", type=int, default=base.n_eval, help="evaluation episodes per policy")
     ap.add_argument("--train-steps", type=int, default=base.train.train_steps)
@@ -25,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=base.results, help="the markdown the tables go into")
     a = ap.parse_args(argv)
     train = replace(base.train, train_steps=a.train_steps)
-    cfg = replace(base, n_demos=a.demos, n_eval=a.eval, train=train, out=a.out, results=a.results)
+    cfg = replace(base, task=a.task, n_demos=a.demos, n_eval=a.eval, train=train, out=a.out, results=a.results)
     command = "python -m tilde_policy.evaluation " + shlex.join(argv)
     for study in STUDIES if a.study == "all" else [a.study]:
         kw: dict[str, object] = {}

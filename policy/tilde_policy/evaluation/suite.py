@@ -6,10 +6,12 @@ and policy code, simulated time), so a study trains and scores many policies in 
 rather than hours. Each study writes its figures to build/eval/<study>.json and its table into
 docs/results.md between `<!-- study:NAME -->` markers; tables of studies not run are left as they are.
 
-    python -m tilde_policy.evaluation ablation            # DP / BC / IBC x state / state+camera
-    python -m tilde_policy.evaluation efficiency          # success against the number of demos, seeds
+    python -m tilde_policy.evaluation ablation --task cap_twist   # DP / BC / IBC x state / state+camera
+    python -m tilde_policy.evaluation efficiency --task shape_insert  # success against the number of demos
     python -m tilde_policy.evaluation robustness          # perturbed start pose, held-out objects
     python -m tilde_policy.evaluation dagger              # before and after one round of corrections
+
+`--task` picks the world task (task_specs.py: block_slide, the default, cap_twist, shape_insert).
 """
 
 from __future__ import annotations
@@ -26,13 +28,13 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
-from tilde_policy.evaluation.direct import CAMERA, DirectConfig, ExpertFactory, Rollout, record_direct, rollout
+from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record_direct, rollout
+from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig, train_policy
 from tilde_sdk.dataset import write_replay_buffer
 from tilde_sdk.sim.process import REPO_ROOT
-from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
+from tilde_sdk.sim.world import ObjectSpec, World
 
 F64 = npt.NDArray[np.float64]
 EVAL_SEED = 100_000  # evaluation resets, never among the demonstrations' seeds (0, 1, ...)
@@ -42,13 +44,31 @@ OUT = REPO_ROOT / "build" / "eval"
 
 @dataclass(frozen=True)
 class SuiteConfig:
+    task: str = "block_slide"  # task_specs.TASK_SPECS
     n_demos: int = 40
     n_eval: int = 20
-    eval_time_s: float = 6.0
+    eval_time_s: float | None = None  # None: the task's
     train: DemoConfig = field(default_factory=DemoConfig)
     direct: DirectConfig = field(default_factory=DirectConfig)
     out: Path = OUT
     results: Path = RESULTS_MD  # the markdown the tables go into
+
+    def __post_init__(self) -> None:
+        task_spec(self.task)  # a precise error for an unknown task, before anything runs
+        if self.n_demos < 1 or self.n_eval < 1:
+            raise ValueError(f"SuiteConfig: n_demos and n_eval must be >= 1, got {self.n_demos}, {self.n_eval}")
+
+    @property
+    def spec(self) -> TaskSpec:
+        return task_spec(self.task)
+
+    @property
+    def eval_s(self) -> float:
+        return self.eval_time_s if self.eval_time_s is not None else self.spec.eval_time_s
+
+    @property
+    def task_out(self) -> Path:
+        return self.out / self.task
 
 
 @dataclass(frozen=True)
@@ -70,51 +90,44 @@ class Score:
     seed: int
     successes: int
     episodes: int
-    mean_distance_mm: float
+    mean_error: float  # the task's error figure (TaskSpec.error_key), mean over episodes
     train_s: float
     condition: str = ""
+    task: str = "block_slide"
 
     @property
     def rate(self) -> float:
         return self.successes / max(1, self.episodes)
 
 
-def expert_for(modes: str) -> ExpertFactory:
-    def make(world: World, rng: np.random.Generator, start: F64) -> BlockSlideExpert:
-        return BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=modes), start)
-
-    return make
-
-
-def demos(cfg: SuiteConfig, n: int, seed: int = 0, modes: str = "", log: Callable[[str], None] = print) -> Path:
-    """The Block Slide demonstrations (n episodes from `seed`, the expert's `modes`, default the
-    main job's), recorded once and reused."""
-    modes = modes or cfg.train.expert_modes
-    path = cfg.out / "data" / f"block_slide_{modes}_n{n}_s{seed}.zarr"
+def demos(cfg: SuiteConfig, n: int, seed: int = 0, log: Callable[[str], None] = print) -> Path:
+    """The task's demonstrations by its multimodal expert (n episodes from `seed`), recorded once and
+    reused."""
+    spec = cfg.spec
+    path = cfg.out / "data" / f"{spec.name}_n{n}_s{seed}.zarr"
     if not path.exists():
         t = time.perf_counter()
-        d = record_direct(World(BlockSlide()), expert_for(modes), n, seed * 1000, path, rest_joints(), cfg.direct)
+        direct = replace(cfg.direct, episode_time_s=spec.episode_time_s)
+        d = record_direct(World(spec.task(None)), spec.expert(), n, seed * 1000, path, spec.rest(), direct)
         log(f"  demos: {d.kept}/{n} kept (expert success), {d.steps} steps, {time.perf_counter() - t:.0f} s -> {path}")
     return path
 
 
-def score(
-    ckpt: Path,
-    cfg: SuiteConfig,
-    task: Callable[[], BlockSlide] = BlockSlide,
-    perturb_mm: float = 0.0,
-) -> list[Rollout]:
+def score(ckpt: Path, cfg: SuiteConfig, obj: ObjectSpec | None = None, perturb_mm: float = 0.0) -> list[Rollout]:
+    """`cfg.n_eval` closed-loop episodes on resets never in the demonstrations (`obj`: a held-out one)."""
     lp = load_policy(ckpt)
-    world, rest = World(task()), rest_joints()
+    world, rest = World(cfg.spec.task(obj)), cfg.spec.rest()
     return [
-        rollout(lp, world, EVAL_SEED + k, rest, cfg.eval_time_s, cfg.direct, perturb_mm=perturb_mm, generator_seed=k)
+        rollout(lp, world, EVAL_SEED + k, rest, cfg.eval_s, cfg.direct, perturb_mm=perturb_mm, generator_seed=k)
         for k in range(cfg.n_eval)
     ]
 
 
-def _score(arm: str, n_demos: int, seed: int, rolls: Sequence[Rollout], train_s: float, condition: str = "") -> Score:
-    dist = float(np.mean([r.info["distance_mm"] for r in rolls]))
-    return Score(arm, n_demos, seed, sum(r.success for r in rolls), len(rolls), dist, train_s, condition)
+def _score(
+    cfg: SuiteConfig, arm: str, n_demos: int, seed: int, rolls: Sequence[Rollout], train_s: float, condition: str = ""
+) -> Score:
+    err = float(np.mean([cfg.spec.error(r.info) for r in rolls]))
+    return Score(arm, n_demos, seed, sum(r.success for r in rolls), len(rolls), err, train_s, condition, cfg.task)
 
 
 def train_and_score(
@@ -124,10 +137,10 @@ def train_and_score(
     cams = (CAMERA,) if arm.camera else ()
     ckpt, _ = train_policy(data, out, replace(cfg.train, seed=seed), False, policy_type=arm.policy, cameras=cams)
     train_s = time.perf_counter() - t
-    s = _score(arm.name, n_demos, seed, score(ckpt, cfg), train_s)
+    s = _score(cfg, arm.name, n_demos, seed, score(ckpt, cfg), train_s)
     log(
         f"  {arm.name:<22} seed {seed}: {s.successes}/{s.episodes} ({s.rate:.0%}), "
-        f"mean distance {s.mean_distance_mm:.1f} mm, trained in {train_s:.0f} s"
+        f"{cfg.spec.error_label} {s.mean_error:.1f}, trained in {train_s:.0f} s"
     )
     return ckpt, s
 
@@ -136,16 +149,13 @@ def train_and_score(
 ABLATION_ARMS = tuple(Arm(p, c) for p in ("dp", "bc", "ibc") for c in (False, True))
 
 
-def ablation(
-    cfg: SuiteConfig, seeds: Sequence[int] = (0,), modes: str = "any", log: Callable[[str], None] = print
-) -> list[Score]:
-    """Every arm on the same demonstrations of the multimodal expert (`modes="any"`: either finger
-    alone or both, drawn per episode)."""
-    data = demos(cfg, cfg.n_demos, modes=modes, log=log)
+def ablation(cfg: SuiteConfig, seeds: Sequence[int] = (0,), log: Callable[[str], None] = print) -> list[Score]:
+    """Every arm on the same demonstrations of the task's multimodal expert."""
+    data = demos(cfg, cfg.n_demos, log=log)
     out = []
     for arm in ABLATION_ARMS:
         for s in seeds:
-            run_dir = cfg.out / "ablation" / f"{arm.policy}_{'cam' if arm.camera else 'state'}_s{s}"
+            run_dir = cfg.task_out / "ablation" / f"{arm.policy}_{'cam' if arm.camera else 'state'}_s{s}"
             out.append(train_and_score(arm, data, cfg.n_demos, cfg, s, run_dir, log)[1])
     return out
 
@@ -161,26 +171,24 @@ def efficiency(
     for n in sizes:
         for s in seeds:
             data = demos(cfg, n, seed=s, log=log)
-            out.append(train_and_score(Arm("dp"), data, n, cfg, s, cfg.out / "efficiency" / f"n{n}_s{s}", log)[1])
+            out.append(train_and_score(Arm("dp"), data, n, cfg, s, cfg.task_out / "efficiency" / f"n{n}_s{s}", log)[1])
     return out
 
 
 def robustness(cfg: SuiteConfig, log: Callable[[str], None] = print) -> list[Score]:
     """The DP of the main configuration, scored on perturbed start poses and on held-out objects."""
     data = demos(cfg, cfg.n_demos, log=log)
-    ckpt, base = train_and_score(Arm("dp"), data, cfg.n_demos, cfg, 0, cfg.out / "robustness" / "dp", log)
+    ckpt, base = train_and_score(Arm("dp"), data, cfg.n_demos, cfg, 0, cfg.task_out / "robustness" / "dp", log)
     base.condition = "nominal (train object, rest pose)"
     out = [base]
-    conditions: list[tuple[str, Callable[[], BlockSlide], float]] = [
-        ("start pose perturbed by up to 1.5 mm per joint", BlockSlide, 1.5),
-        ("start pose perturbed by up to 3 mm per joint", BlockSlide, 3.0),
+    conditions: list[tuple[str, ObjectSpec | None, float]] = [
+        ("start pose perturbed by up to 1.5 mm per joint", None, 1.5),
+        ("start pose perturbed by up to 3 mm per joint", None, 3.0),
     ]
-    for obj in BlockSlide.TEST_OBJECTS:
-        conditions.append((f"held-out object {obj.name}", lambda o=obj: BlockSlide(o), 0.0))  # type: ignore[misc]
-    for name, task, perturb in conditions:
-        rolls = score(ckpt, cfg, task, perturb)
-        s = _score(base.arm, base.n_demos, 0, rolls, 0.0, name)
-        log(f"  {name:<48} {s.successes}/{s.episodes} ({s.rate:.0%}), mean distance {s.mean_distance_mm:.1f} mm")
+    conditions += [(f"held-out object {obj.name}", obj, 0.0) for obj in cfg.spec.test_objects]
+    for name, obj, perturb in conditions:
+        s = _score(cfg, base.arm, base.n_demos, 0, score(ckpt, cfg, obj, perturb), 0.0, name)
+        log(f"  {name:<48} {s.successes}/{s.episodes} ({s.rate:.0%}), {cfg.spec.error_label} {s.mean_error:.1f}")
         out.append(s)
     return out
 
@@ -202,15 +210,15 @@ def dagger(
     again on the same evaluation resets."""
     from tilde_policy.cli import main as policy_cli
 
-    out = cfg.out / "dagger"
+    out = cfg.task_out / "dagger"
     data = demos(cfg, cfg.n_demos, log=log)
     ckpt, before = train_and_score(Arm("dp"), data, cfg.n_demos, cfg, 0, out / "dp", log)
     before.condition = f"before: {cfg.n_demos} demonstrations"
-    lp, world, rest = load_policy(ckpt), World(BlockSlide()), rest_joints()
-    person = expert_for(cfg.train.expert_modes)
+    lp, world, rest = load_policy(ckpt), World(cfg.spec.task(None)), cfg.spec.rest()
+    person = cfg.spec.expert()
     episodes, metas, taken = [], [], 0
     for i in range(n_rollouts):
-        dur = cfg.eval_time_s + takeover_s
+        dur = cfg.eval_s + takeover_s
         r = rollout(
             lp, world, DAGGER_SEED + i, rest, dur, cfg.direct, generator_seed=i, takeover_s=takeover_s, expert=person
         )
@@ -226,7 +234,7 @@ def dagger(
     n = str(finetune_steps)
     args = ["finetune", "--from", str(ckpt), "--data", str(data), str(corr.path), "--out", str(out / "dp_ft")]
     policy_cli([*args, "--steps", n, "--checkpoint-every", n, "--val-every", n, "--warmup-steps", "0", "--no-progress"])
-    after = _score(before.arm, cfg.n_demos, 0, score(out / "dp_ft", cfg), time.perf_counter() - t)
+    after = _score(cfg, before.arm, cfg.n_demos, 0, score(out / "dp_ft", cfg), time.perf_counter() - t)
     after.condition = f"after: + {len(episodes)} corrections, {finetune_steps} fine-tuning steps"
     log(f"  after DAgger: {after.successes}/{after.episodes} ({after.rate:.0%})")
     return [before, after]
@@ -241,50 +249,49 @@ STUDIES: dict[str, Callable[..., list[Score]]] = {
 
 
 # ---- tables ------------------------------------------------------------------------------------------------
-def table(study: str, scores: Sequence[Score]) -> str:
+def table(study: str, scores: Sequence[Score], error_label: str = "mean error") -> str:
     if study in ("robustness", "dagger"):
-        rows = ["| condition | success | mean distance to goal (mm) |", "|---|---|---|"]
-        rows += [
-            f"| {s.condition} | {s.successes}/{s.episodes} ({s.rate:.0%}) | {s.mean_distance_mm:.1f} |" for s in scores
-        ]
+        rows = [f"| condition | success | {error_label} |", "|---|---|---|"]
+        rows += [f"| {s.condition} | {s.successes}/{s.episodes} ({s.rate:.0%}) | {s.mean_error:.1f} |" for s in scores]
         return "\n".join(rows)
     key = (lambda s: s.arm) if study == "ablation" else (lambda s: f"{s.n_demos} demos")
     groups: dict[str, list[Score]] = {}
     for s in scores:
         groups.setdefault(key(s), []).append(s)
     head = (
-        "| policy | success | per seed | mean distance (mm) |"
+        f"| policy | success | per seed | {error_label} |"
         if study == "ablation"
-        else "| demonstrations | success (mean of seeds) | per seed | mean distance (mm) |"
+        else f"| demonstrations | success (mean of seeds) | per seed | {error_label} |"
     )
     rows = [head, "|---|---|---|---|"]
     for name, g in groups.items():
         ok, n = sum(s.successes for s in g), sum(s.episodes for s in g)
         per = ", ".join(f"{s.successes}/{s.episodes}" for s in g)
-        rows.append(
-            f"| {name} | {ok}/{n} ({ok / max(1, n):.0%}) | {per} | {np.mean([s.mean_distance_mm for s in g]):.1f} |"
-        )
+        rows.append(f"| {name} | {ok}/{n} ({ok / max(1, n):.0%}) | {per} | {np.mean([s.mean_error for s in g]):.1f} |")
     return "\n".join(rows)
 
 
-def write_results(study: str, scores: Sequence[Score], command: str, path: Path = RESULTS_MD) -> None:
-    """Replace the study's block in docs/results.md (between its markers) with the new table."""
+def write_results(
+    study: str, scores: Sequence[Score], command: str, path: Path = RESULTS_MD, task: str = "block_slide"
+) -> None:
+    """Replace the study's block for `task` in docs/results.md (between its markers) with the new table."""
     text = path.read_text() if path.exists() else "# Results\n"
+    key = f"{study}:{task}"
     block = (
-        f"<!-- study:{study} -->\nCommand: `{command}` ({time.strftime('%Y-%m-%d')})\n\n"
-        f"{table(study, scores)}\n<!-- /study:{study} -->"
+        f"<!-- study:{key} -->\nCommand: `{command}` ({time.strftime('%Y-%m-%d')})\n\n"
+        f"{table(study, scores, task_spec(task).error_label)}\n<!-- /study:{key} -->"
     )
-    pattern = re.compile(rf"<!-- study:{study} -->.*?<!-- /study:{study} -->", re.S)
+    pattern = re.compile(rf"<!-- study:{re.escape(key)} -->.*?<!-- /study:{re.escape(key)} -->", re.S)
     text = pattern.sub(lambda _m: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
     path.write_text(text)
 
 
 def run(study: str, cfg: SuiteConfig, command: str, **kw: Any) -> list[Score]:
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
-    print(f"[{study}] {command}")
+    print(f"[{study} {cfg.task}] {command}")
     scores = STUDIES[study](cfg, **kw)
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    (cfg.out / f"{study}.json").write_text(json.dumps([asdict(s) for s in scores], indent=1))
-    write_results(study, scores, command, cfg.results)
-    print(table(study, scores))
+    cfg.task_out.mkdir(parents=True, exist_ok=True)
+    (cfg.task_out / f"{study}.json").write_text(json.dumps([asdict(s) for s in scores], indent=1, default=str))
+    write_results(study, scores, command, cfg.results, cfg.task)
+    print(table(study, scores, cfg.spec.error_label))
     return scores

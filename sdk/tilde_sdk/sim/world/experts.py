@@ -56,6 +56,9 @@ F64 = npt.NDArray[np.float64]
 PLAN_MARGIN_MM = 3.0
 MAX_REALIGNS = 2  # line-ups in one segment before it gives up and replans (a block that keeps drifting)
 STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see _desired)
+# The most time one call may move for. A caller starved for 0.1-0.2 s (a loaded host's GIL) would
+# otherwise jump the sliders several mm at once: a hand does not teleport, it falls behind.
+MAX_CALL_DT_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -206,14 +209,15 @@ class BlockSlideExpert:
         i = int(np.argmax(clear))  # first clear sample from the centre outward
         if i == 0:
             return 0.0
-        lo, hi = float(s[i - 1]), float(s[i])
-        for _ in range(20):  # bisect the crossing to ~0.5 um
-            mid = 0.5 * (lo + hi)
-            if float(self._sdf(centre - mid * d + offset * n, centre, yaw)) >= self.tip_r:
-                hi = mid
-            else:
-                lo = mid
-        return hi
+        # Refine within the 0.5 mm step in one vectorised pass (a scalar bisection here made a plan
+        # take ~0.3 s of GIL, stalling the rig's threads), then interpolate the crossing linearly.
+        fine = np.linspace(float(s[i - 1]), float(s[i]), 33)
+        v = self._sdf(centre - fine[:, None] * d + offset * n, centre, yaw) - self.tip_r
+        k = int(np.argmax(v >= 0.0))
+        if k == 0:
+            return float(fine[0])
+        a, b = float(v[k - 1]), float(v[k])
+        return float(fine[k - 1] + (fine[k] - fine[k - 1]) * (-a) / max(b - a, 1e-12))
 
     def _push_tips(self, mode: PushMode, centre: F64, yaw: float, d: F64, behind: float, lateral: float = 0.0) -> F64:
         """Pusher tips (k, 3): `behind` mm further back than touching (negative: into the block)."""
@@ -366,7 +370,7 @@ class BlockSlideExpert:
     def joints(self, t: float) -> F64:
         """The 12 joint travels (mm) to command at `t` s since the episode started."""
         with self._lock:
-            dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
+            dt = 0.0 if self._t_last is None else min(MAX_CALL_DT_S, max(0.0, t - self._t_last))
             self._t_last = t
             desired, speed = self._desired(t)
             step = desired - self._cmd
