@@ -6,8 +6,8 @@
    sliders, twin mode carries the motion to the DeltaHand, the recorder takes sliders, targets, joint
    states and the world's in-hand camera; each episode resets the world with its own seed;
 3. build the dataset (zarr replay buffer, 20 Hz, small images) and train a compact diffusion policy;
-4. evaluate K closed-loop episodes through the policy runner (twin disengaged, POSITION mode), success
-   by the task's check at the end of each episode (`world.task.success()` after `eval_time_s`);
+4. evaluate K closed-loop episodes through the policy runner (the virtual DeltaHand alone, POSITION
+   mode), success by the task's check at the end of each episode (`world.task.success()` after `eval_time_s`);
 5. print the success rate; write plots and an mp4 of a few evaluation episodes to the output folder.
 
     python -m tilde_policy.world_demo [--demos 50] [--train-steps 3000] [--eval 20] [--out build/world_demo]
@@ -50,6 +50,7 @@ from tilde_sdk.deltahand import DeltaHand
 from tilde_sdk.plot import from_recording, make_episode_plots
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus, load_episode
+from tilde_sdk.sim import VirtualDeltaHand
 from tilde_sdk.sim.process import REPO_ROOT
 from tilde_sdk.sim.rig import VirtualRig
 from tilde_sdk.sim.world import BlockSlide, World, hand_camera
@@ -505,6 +506,24 @@ def rig_and_world(
         yield rig, tele, hand, follower, cam
 
 
+@contextmanager
+def hand_and_world(workdir: Path, world: World) -> Iterator[tuple[DeltaHand, WorldFollower, Camera]]:
+    """The virtual DeltaHand alone with the world following it and the world's in-hand camera: the
+    policy drives the hand, so no TeleHand runs (its simulator would take most of a core from the
+    policy's inference)."""
+    workdir.mkdir(parents=True, exist_ok=True)
+    with (
+        VirtualDeltaHand(
+            mode="realtime", storage=workdir / "deltahand.flash", log=workdir / "deltahand_sim.log"
+        ) as sim,
+        DeltaHand(sim.host) as hand,
+        WorldFollower(world, hand) as follower,
+        hand_camera(world, name=CAMERA) as cam,
+    ):
+        cam.wait_first(10.0)
+        yield hand, follower, cam
+
+
 def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = None) -> DemoResult:
     """The whole main job; every stage's artefact lands under `out` (removed first). The rig is shut
     down while the policy trains: its two simulators, the world and the camera would take half the
@@ -574,8 +593,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     t = time.perf_counter()
     lp = load_policy(ckpt)
     videos: list[list[npt.NDArray[np.uint8]]] = []
-    with rig_and_world(out / "rig_eval", world) as (rig, _tele, hand, follower, cam):
-        rig.operator.pause()
+    with hand_and_world(out / "hand_eval", world) as (hand, follower, cam):
         hand.position_mode()
         res.evaluation = evaluate(lp, hand, world, follower, cam, cfg, con, videos)
     res.times_s["evaluate"] = time.perf_counter() - t
@@ -622,8 +640,7 @@ def evaluate_checkpoint(ckpt: Path, out: Path, cfg: DemoConfig | None = None, co
     con.print(f"[bold]evaluation[/] of {ckpt}: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner")
     lp = load_policy(ckpt)
     videos: list[list[npt.NDArray[np.uint8]]] = []
-    with rig_and_world(out / "rig_eval", World(BlockSlide())) as (rig, _tele, hand, follower, cam):
-        rig.operator.pause()
+    with hand_and_world(out / "hand_eval", World(BlockSlide())) as (hand, follower, cam):
         hand.position_mode()
         res.evaluation = evaluate(lp, hand, follower.world, follower, cam, cfg, con, videos)
     res.times_s["evaluate"] = time.perf_counter() - t

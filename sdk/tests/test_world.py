@@ -30,6 +30,7 @@ from tilde_sdk.sim.world import (  # noqa: E402
     hand_camera,
 )
 from tilde_sdk.sim.world.experts import rest_joints  # noqa: E402
+from tilde_sdk.sim.world.model import MM  # noqa: E402
 
 F64 = npt.NDArray[np.float64]
 KIN = HandKinematics()
@@ -236,6 +237,31 @@ def test_cap_twist_success_flips_at_the_target() -> None:
     task.set_angle(-task.target_rad)  # the wrong way
     assert not task.success()
     del w
+
+
+def _bearing_deg(task: CapTwist, w: World, geom: str) -> float:
+    """The direction (deg) of a geom's centre from the cap's centre, seen from above."""
+    mujoco.mj_forward(w.model, w.data)
+    d = w.data.geom_xpos[mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_GEOM, geom)][:2] / MM - task.centre_mm
+    return math.degrees(math.atan2(d[1], d[0]))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_target_tick_shows_where_the_stripe_must_point(seed: int) -> None:
+    """The goal is in the scene: the tick's direction from the cap's centre is the target angle, so
+    turned by the target, the stripe points at it (and before, it does not)."""
+    task = CapTwist(direction=0)
+    w = World(task, seed=seed)
+
+    def gap_deg() -> float:
+        a = math.radians(_bearing_deg(task, w, "cap_marker") - _bearing_deg(task, w, "cap_target"))
+        return abs(math.degrees(math.atan2(math.sin(a), math.cos(a))))
+
+    tick = w.data.geom_xpos[mujoco.mj_name2id(w.model, mujoco.mjtObj.mjOBJ_GEOM, "cap_target")][:2] / MM
+    assert np.hypot(*(tick - task.centre_mm)) > task.obj.radius_mm  # outside the wall, on the table
+    assert gap_deg() == pytest.approx(abs(math.degrees(task.target_rad)), abs=0.5)
+    task.set_angle(task.target_rad)
+    assert gap_deg() < 0.5 and task.success()
 
 
 def test_cap_turns_when_two_fingertips_rub_its_top() -> None:

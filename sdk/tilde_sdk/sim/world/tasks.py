@@ -285,7 +285,9 @@ class CapTwist(Task):
     friction resist it). Reset: the cap's centre within `offset_mm` of the hand centre, its marker
     at a random angle; the target is `target_deg` (magnitude uniform in the range) in the `direction`
     (+1 counter-clockwise seen from above, i.e. unscrewing; 0 draws the sign at random).
-    Success: the cap has turned by the target within `tolerance_deg`.
+    Success: the cap has turned by the target within `tolerance_deg`. A green tick on the table
+    beside the cap marks the target: the angle the cap's stripe must point at, so the goal is in the
+    scene (the camera sees it; the joint state alone does not).
     """
 
     name = "cap_twist"
@@ -331,12 +333,19 @@ class CapTwist(Task):
             f'<geom name="cap_marker" type="box" size="{_v((0.4 * r, 0.0015, 0.0003))}" '
             f'pos="{_v((0.5 * r, 0.0, 0.5 * h + 0.0003))}" contype="0" conaffinity="0" mass="0" rgba="0.1 0.1 0.1 1"/>'
         )
+        # The target: a radial tick on the table from 2 to 12 mm outside the wall, 3 mm wide (2 px of the
+        # policy's 48x64 image), seen but never touched.
+        tick = (
+            f'<body name="cap_target" mocap="true" pos="0 0 0.0002"><geom name="cap_target" type="box" '
+            f'size="{_v((5.0 * MM, 1.5 * MM, 0.0002))}" pos="{_v((r + 7.0 * MM, 0.0, 0.0))}" '
+            f'contype="0" conaffinity="0" rgba="0.1 0.7 0.2 0.9"/></body>'
+        )
         return (
             f'<body name="cap" pos="0 0 {_v(0.5 * h + 0.0005)}">'
             f'<joint name="cap" type="hinge" axis="0 0 1" damping="{_v(self.damping_nms)}" '
             f'frictionloss="{_v(self.friction_nm)}" armature="1e-6"/>'
             f"{self.obj.geom_xml('cap', 'cap', extra=CAP_FRICTION)}"
-            f"{stripe}</body>"
+            f"{stripe}</body>{tick}"
         )
 
     def bind(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -345,6 +354,7 @@ class CapTwist(Task):
         self._qpos = int(model.jnt_qposadr[j])
         self._dof = int(model.jnt_dofadr[j])
         self._body = self._id(mujoco.mjtObj.mjOBJ_BODY, "cap")
+        self._mocap = int(model.body_mocapid[self._id(mujoco.mjtObj.mjOBJ_BODY, "cap_target")])
 
     def reset(self, rng: np.random.Generator) -> None:
         r = self.offset_mm * math.sqrt(rng.uniform())
@@ -358,6 +368,9 @@ class CapTwist(Task):
         self.target_rad = sign * math.radians(rng.uniform(*self.target_range_deg))
         self.data.qpos[self._qpos] = self.start_rad
         self.data.qvel[self._dof] = 0.0
+        # The tick about the cap's centre at the target angle (the stripe lies along the cap's +x).
+        self.data.mocap_pos[self._mocap] = (*(self.centre_mm * MM), 0.0002)
+        self.data.mocap_quat[self._mocap] = _yaw_quat(self.start_rad + self.target_rad)
 
     def turned_rad(self) -> float:
         """Rotation since reset (unwrapped: several turns count)."""
