@@ -380,6 +380,9 @@ def evaluate(
 ) -> list[EvalEpisode]:
     """K episodes: rest pose, a new world reset, the policy closed-loop for eval_time_s; success is the
     task's check at the end (first_success_s also notes when it first held)."""
+    # One intra-op thread: the tiny model gains nothing from two (27 against 31 ms alone), and beside
+    # the world, the camera and the board simulator a second thread mostly waits for a core.
+    torch.set_num_threads(1)
     _warm_up(lp)
     rest = rest_joints()
     out: list[EvalEpisode] = []
