@@ -3,7 +3,8 @@
 #   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy, world)
 #   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
 #   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
-#   make eval [STUDY=] the evaluation suite (docs/results.md): ablation, efficiency, robustness
+#   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger;
+#                      TASK block_slide, cap_twist or shape_insert
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
 #   make golden        rewrite protocol/golden.json after a deliberate wire change
 # `make test` runs `make setup` first; system packages come from .ci/install-deps.
@@ -108,8 +109,9 @@ demo-sdk: native avr-images
 	$(PY) -m tilde_sdk.demo
 
 STUDY ?= all
+TASK ?= block_slide
 eval: setup
-	MUJOCO_GL=egl $(PY) -m tilde_policy.evaluation $(STUDY)
+	MUJOCO_GL=egl $(PY) -m tilde_policy.evaluation $(STUDY) --task $(TASK)
 
 clean:
 	rm -rf build .venv

@@ -14,6 +14,7 @@ from tilde_policy.evaluation.direct import ExpertFactory
 from tilde_sdk.sim.world import BlockSlide, CapTwist, ObjectSpec, Task, World
 from tilde_sdk.sim.world.cap_expert import CapTwistExpert, CapTwistExpertConfig, cap_rest_joints
 from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
+from tilde_sdk.sim.world.shape_insert import FlowerSpec, ShapeInsert, ShapeInsertExpert, ShapeInsertExpertConfig
 
 F64 = npt.NDArray[np.float64]
 
@@ -48,6 +49,19 @@ def _cap_twist_expert() -> ExpertFactory:
     return make
 
 
+def _shape_insert_expert() -> ExpertFactory:
+    def make(world: World, rng: np.random.Generator, start: F64) -> ShapeInsertExpert:
+        return ShapeInsertExpert(world, rng, ShapeInsertExpertConfig(), start)
+
+    return make
+
+
+def _shape_insert(obj: ObjectSpec | None) -> ShapeInsert:
+    if obj is not None and not isinstance(obj, FlowerSpec):
+        raise TypeError(f"shape_insert takes a FlowerSpec, got {type(obj).__name__}")
+    return ShapeInsert(obj)
+
+
 TASK_SPECS: dict[str, TaskSpec] = {
     "block_slide": TaskSpec(
         "block_slide",
@@ -70,6 +84,17 @@ TASK_SPECS: dict[str, TaskSpec] = {
         eval_time_s=7.0,
         error_key="error_deg",
         error_label="mean angle error (deg)",
+    ),
+    "shape_insert": TaskSpec(
+        "shape_insert",
+        _shape_insert,
+        _shape_insert_expert,
+        lambda: ShapeInsertExpertConfig().rest_joints(),
+        ShapeInsert.TEST_OBJECTS,
+        episode_time_s=9.0,
+        eval_time_s=10.0,
+        error_key="xy_error_mm",
+        error_label="mean distance to the hole (mm)",
     ),
 }
 

@@ -26,8 +26,11 @@ if "MUJOCO_GL" not in os.environ:
 from .camera import InHandCamera, Intrinsics, hand_camera, render_callable
 from .coupling import FingertipCoupling
 from .model import CouplingConfig, TipConfig, WorldConfig, build_mjcf
+from .shape_insert import FlowerSpec, ShapeInsert
 from .tasks import TASKS, BlockSlide, CapTwist, ObjectSpec, Task
 from .world import JointSource, World
+
+TASKS[ShapeInsert.name] = ShapeInsert  # its own module (it builds on tasks.py)
 
 __all__ = [
     "TASKS",
@@ -35,10 +38,12 @@ __all__ = [
     "CapTwist",
     "CouplingConfig",
     "FingertipCoupling",
+    "FlowerSpec",
     "InHandCamera",
     "Intrinsics",
     "JointSource",
     "ObjectSpec",
+    "ShapeInsert",
     "Task",
     "TipConfig",
     "World",
