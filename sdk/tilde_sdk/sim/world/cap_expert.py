@@ -45,8 +45,9 @@ import numpy.typing as npt
 from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
 from ...kinematics import HandKinematics, UnreachableError
-from .experts import MAX_CALL_DT_S, BlockSlideExpertConfig, rest_joints
+from .experts import BlockSlideExpertConfig, rest_joints
 from .tasks import CapTwist
+from .tip_control import TipPathExpert, run_in_world
 from .world import World
 
 F64 = npt.NDArray[np.float64]
@@ -138,7 +139,7 @@ def cap_rest_joints(config: CapTwistExpertConfig | None = None, kinematics: Hand
     return rest_joints(BlockSlideExpertConfig(rest_out_mm=c.rest_out_mm, rest_z_mm=c.rest_z_mm), kinematics)
 
 
-class CapTwistExpert:
+class CapTwistExpert(TipPathExpert):
     """The Cap Twist demonstrator for one episode. Build it after `world.reset`; call `joints(t)` (or
     `pose(t)`, the same as a list, for `ScriptedOperator.play`) with time since the episode started.
     Thread-safe: the operator's thread calls it while the world steps in another."""
@@ -304,46 +305,10 @@ class CapTwistExpert:
         return (a, b) if self._sign > 0 else (b, a)
 
     # ---- the controller ------------------------------------------------------------------------
-    def joints(self, t: float) -> F64:
-        """The 12 joint travels (mm) to command at `t` s since the episode started."""
-        with self._lock:
-            dt = 0.0 if self._t_last is None else min(MAX_CALL_DT_S, max(0.0, t - self._t_last))
-            self._t_last = t
-            desired, speed = self._desired(t, dt)
-            step = desired - self._cmd
-            dist = np.linalg.norm(step, axis=-1, keepdims=True)
-            scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
-            before = self._cmd
-            self._move_to(self._cmd + step * scale)
-            # Stalled: the target is still away but reach lets the tips move no further.
-            moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
-            if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
-                self._stalled_s += dt
-            elif dt > 0.0:
-                self._stalled_s = 0.0
-            return self._joints.copy()
-
-    def pose(self, t: float) -> list[float]:
-        """`joints(t)` as a list: a `ScriptedOperator` pose."""
-        return [float(v) for v in self.joints(t)]
-
-    @property
-    def done(self) -> bool:
-        return self.phase == "hold"
-
     @property
     def mode_name(self) -> str:
         """The episode's grip: 'pair-0-2', 'pair-1-3' or 'quad'."""
         return self._mode
-
-    def _move_to(self, tips: F64) -> None:
-        """Command `tips`, or as far towards them from the last command as reach allows."""
-        for frac in (1.0, 0.5, 0.25, 0.1):
-            cand = self._cmd + frac * (tips - self._cmd)
-            j = self._ik(cand)
-            if j is not None:
-                self._joints, self._cmd = j.reshape(3 * N_FINGERS), cand
-                return
 
     def _arrived(self, tips: F64) -> bool:
         return float(np.max(np.linalg.norm(self._cmd - tips, axis=-1))) < ARRIVED_MM
@@ -422,18 +387,11 @@ def run_cap_expert_in_world(
     joint_speed_mm_s: float = 28.0,
     config: CapTwistExpertConfig | None = None,
 ) -> tuple[bool, CapTwistExpert]:
-    """One episode without boards: reset the world from `rng`, run the expert for `duration_s`, with
-    the joints rate-limited like the DeltaHand's actuators. Returns (success at the end, the expert)."""
+    """One Cap Twist episode without boards from the rest pose (`tip_control.run_in_world`)."""
     start = cap_rest_joints(config, world.kinematics)
-    world.reset(rng, joints_mm=start)
-    expert = CapTwistExpert(world, rng, config, start_joints_mm=start)
-    joints = start.copy()
-    for k in range(max(1, round(duration_s / dt))):
-        want = expert.joints(k * dt)
-        joints += np.clip(want - joints, -joint_speed_mm_s * dt, joint_speed_mm_s * dt)
-        world.set_joints(joints)
-        world.step(dt)
-    return world.success(), expert
+    return run_in_world(
+        world, rng, lambda w, r, s: CapTwistExpert(w, r, config, s), start, duration_s, dt, joint_speed_mm_s
+    )
 
 
 __all__ = [

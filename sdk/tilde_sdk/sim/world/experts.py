@@ -48,6 +48,7 @@ from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
 from ...kinematics import HandKinematics, UnreachableError
 from .tasks import BlockSlide
+from .tip_control import MAX_CALL_DT_S, TipPathExpert, run_in_world
 from .world import World
 
 F64 = npt.NDArray[np.float64]
@@ -56,9 +57,6 @@ F64 = npt.NDArray[np.float64]
 PLAN_MARGIN_MM = 3.0
 MAX_REALIGNS = 2  # line-ups in one segment before it gives up and replans (a block that keeps drifting)
 STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see _desired)
-# The most time one call may move for. A caller starved for 0.1-0.2 s (a loaded host's GIL) would
-# otherwise jump the sliders several mm at once: a hand does not teleport, it falls behind.
-MAX_CALL_DT_S = 0.05
 
 
 @dataclass(frozen=True)
@@ -115,7 +113,7 @@ class PushMode:
         return f"{kind}-{'-'.join(str(f) for f in self.fingers)}"
 
 
-class BlockSlideExpert:
+class BlockSlideExpert(TipPathExpert):
     """The Block Slide demonstrator for one episode. Build it after `world.reset`; call `joints(t)` (or
     `pose(t)`, the same as a list, for `ScriptedOperator.play`) with time since the episode started.
     Thread-safe: the operator's thread calls it while the world steps in another."""
@@ -367,33 +365,6 @@ class BlockSlideExpert:
         return PushMode((f,), (0.0,))
 
     # ---- the controller ------------------------------------------------------------------------
-    def joints(self, t: float) -> F64:
-        """The 12 joint travels (mm) to command at `t` s since the episode started."""
-        with self._lock:
-            dt = 0.0 if self._t_last is None else min(MAX_CALL_DT_S, max(0.0, t - self._t_last))
-            self._t_last = t
-            desired, speed = self._desired(t)
-            step = desired - self._cmd
-            dist = np.linalg.norm(step, axis=-1, keepdims=True)
-            scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
-            before = self._cmd
-            self._move_to(self._cmd + step * scale)
-            # Stalled: the target is still away but reach lets the tips move no further.
-            moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
-            if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
-                self._stalled_s += dt
-            elif dt > 0.0:
-                self._stalled_s = 0.0
-            return self._joints.copy()
-
-    def pose(self, t: float) -> list[float]:
-        """`joints(t)` as a list: a `ScriptedOperator` pose."""
-        return [float(v) for v in self.joints(t)]
-
-    @property
-    def done(self) -> bool:
-        return self.phase == "hold"
-
     @property
     def mode(self) -> PushMode:
         return self.plan[min(self.segment, len(self.plan) - 1)][0]
@@ -403,20 +374,12 @@ class BlockSlideExpert:
         """The plan's modes joined by '>', e.g. 'single-2>pair-1-3' (a hand-over)."""
         return ">".join(m.name for m, _ in self.plan)
 
-    def _move_to(self, tips: F64) -> None:
-        """Command `tips`, or as far towards them from the last command as reach allows."""
-        for frac in (1.0, 0.5, 0.25, 0.1):
-            cand = self._cmd + frac * (tips - self._cmd)
-            j = self._ik(cand)
-            if j is not None:
-                self._joints, self._cmd = j.reshape(3 * N_FINGERS), cand
-                return
-
     def _progress(self, centre: F64) -> float:
         return float((centre - self.start) @ self.d0) / max(self.dist0, 1e-9)
 
-    def _desired(self, t: float) -> tuple[F64, float]:
-        """(target fingertips (4, 3), speed mm/s) of the current phase; advances the phase."""
+    def _desired(self, t: float, dt: float) -> tuple[F64, float]:
+        """(target fingertips (4, 3), speed mm/s) of the current phase; advances the phase (its stall
+        and timing checks use `_stalled_s` and `t`, not `dt`)."""
         centre, yaw = self._block()
         to_goal = self.goal - centre
         dist = float(np.linalg.norm(to_goal))
@@ -511,21 +474,15 @@ def run_expert_in_world(
     joint_speed_mm_s: float = 28.0,
     config: BlockSlideExpertConfig | None = None,
 ) -> tuple[bool, BlockSlideExpert]:
-    """One episode without boards: reset the world from `rng`, run the expert for `duration_s`, with
-    the joints rate-limited like the DeltaHand's actuators. Returns (success at the end, the expert)."""
-    start = rest_joints(config)
-    world.reset(rng, joints_mm=start)
-    expert = BlockSlideExpert(world, rng, config, start_joints_mm=start)
-    joints = start.copy()
-    for k in range(max(1, round(duration_s / dt))):
-        want = expert.joints(k * dt)
-        joints += np.clip(want - joints, -joint_speed_mm_s * dt, joint_speed_mm_s * dt)
-        world.set_joints(joints)
-        world.step(dt)
-    return world.success(), expert
+    """One Block Slide episode without boards from the rest pose (`tip_control.run_in_world`)."""
+    return run_in_world(
+        world, rng, lambda w, r, s: BlockSlideExpert(w, r, config, s), rest_joints(config), duration_s, dt,
+        joint_speed_mm_s,
+    )  # fmt: skip
 
 
 __all__ = [
+    "MAX_CALL_DT_S",
     "BlockSlideExpert",
     "BlockSlideExpertConfig",
     "PushMode",

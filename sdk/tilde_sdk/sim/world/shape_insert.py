@@ -81,6 +81,7 @@ from ...kinematics import HandKinematics, UnreachableError
 from .experts import BlockSlideExpertConfig, rest_joints
 from .model import MM
 from .tasks import BLOCK_FRICTION, ObjectSpec, Shape, Task, _v, _yaw_quat
+from .tip_control import TipPathExpert, run_in_world
 from .world import World
 
 F64 = npt.NDArray[np.float64]
@@ -518,11 +519,12 @@ PLACERS: dict[tuple[int, int], float] = {(1, 3): math.radians(40.0), (0, 2): mat
 TURN_MODES = ("turn-first", "turn-carrying", "turn-midway")
 STALL_S = 0.3  # a target out of reach this long: the phase gives up on it
 PHASE_TIMEOUT_S = 1.0  # a release or retreat that has not got there by now (a tip sliding along its reach)
-# Plans keep both pinching tips in reach with this margin for the closed loop's corrections.
+# Where a carry settles, plans keep both pinching tips in reach with this margin (centre, axis) for the
+# closed loop's corrections.
 PLAN_SLACK_MM = 1.0
+PLAN_SLACK_DEG = 3.0
 # A finger that cannot step toward its target tries the step turned by these (see _move_to).
 SLIDE_TURNS_RAD = tuple(math.radians(a) for a in (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0))
-PLAN_SLACK_DEG = 3.0
 
 
 @dataclass(frozen=True)
@@ -640,7 +642,7 @@ class _Grip:
     axis_now: float = 0.0
 
 
-class ShapeInsertExpert:
+class ShapeInsertExpert(TipPathExpert):
     """The Shape Insert demonstrator for one episode. Build it after `world.reset`; call `joints(t)` (or
     `pose(t)`, the same as a list, for `ScriptedOperator.play`) with time since the episode started.
     Thread-safe: the operator's thread calls it while the world steps in another.
@@ -895,33 +897,6 @@ class ShapeInsertExpert:
         return TurnPlan(turn, schedule, axis, midway, placer, placer_axis)
 
     # ---- the controller ------------------------------------------------------------------------
-    def joints(self, t: float) -> F64:
-        """The 12 joint travels (mm) to command at `t` s since the episode started."""
-        with self._lock:
-            dt = 0.0 if self._t_last is None else max(0.0, t - self._t_last)
-            self._t_last = t
-            desired, speed = self._desired(t, dt)
-            step = desired - self._cmd
-            dist = np.linalg.norm(step, axis=-1, keepdims=True)
-            scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
-            before = self._cmd
-            self._move_to(self._cmd + step * scale)
-            # Stalled: the target is still away but reach lets the tips move no further.
-            moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
-            if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
-                self._stalled_s += dt
-            elif dt > 0.0:
-                self._stalled_s = 0.0
-            return self._joints.copy()
-
-    def pose(self, t: float) -> list[float]:
-        """`joints(t)` as a list: a `ScriptedOperator` pose."""
-        return [float(v) for v in self.joints(t)]
-
-    @property
-    def done(self) -> bool:
-        return self.phase == "hold"
-
     @property
     def mode_name(self) -> str:
         """The turn's direction and schedule, then the placing pair, e.g. 'cw-turn-first>pair-1-3'
@@ -1117,19 +1092,12 @@ def run_shape_expert_in_world(
     joint_speed_mm_s: float = 28.0,
     config: ShapeInsertExpertConfig | None = None,
 ) -> tuple[bool, ShapeInsertExpert]:
-    """One episode without boards: reset the world from `rng`, run the expert for `duration_s`, with
-    the joints rate-limited like the DeltaHand's actuators. Returns (success at the end, the expert)."""
+    """One Shape Insert episode without boards from the rest pose (`tip_control.run_in_world`)."""
     c = config if config is not None else ShapeInsertExpertConfig()
-    start = c.rest_joints(world.kinematics)
-    world.reset(rng, joints_mm=start)
-    expert = ShapeInsertExpert(world, rng, c, start_joints_mm=start)
-    joints = start.copy()
-    for k in range(max(1, round(duration_s / dt))):
-        want = expert.joints(k * dt)
-        joints += np.clip(want - joints, -joint_speed_mm_s * dt, joint_speed_mm_s * dt)
-        world.set_joints(joints)
-        world.step(dt)
-    return world.success(), expert
+    return run_in_world(
+        world, rng, lambda w, r, s: ShapeInsertExpert(w, r, c, s), c.rest_joints(world.kinematics), duration_s, dt,
+        joint_speed_mm_s,
+    )  # fmt: skip
 
 
 __all__ = [

@@ -1,0 +1,109 @@
+"""What every scripted expert shares: fingertip targets from its phase machine, moved at a bounded
+Cartesian speed like an operator's hand, converted to joints within reach, with stall detection; and
+one episode in the world without boards."""
+
+from __future__ import annotations
+
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+import numpy.typing as npt
+
+from ...geometry import N_FINGERS
+from .world import World
+
+F64 = npt.NDArray[np.float64]
+# The most time one call may move for. A caller starved for 0.1-0.2 s (a loaded host's GIL) would
+# otherwise jump the sliders several mm at once: a hand does not teleport, it falls behind.
+MAX_CALL_DT_S = 0.05
+
+
+class TipPathExpert(ABC):
+    """Subclasses implement `_desired(t, dt)` -> (target fingertips (4, 3) mm, speed mm/s), which
+    also advances their phases, and `_ik(tips)` -> joints within the board's limits or None (or a
+    `_move_to` of their own); their
+    __init__ sets the attributes below (`_cmd` the commanded tips from the start pose, `_t_last`
+    None, `_stalled_s` 0, a fresh `_lock`) and `phase` ("hold" when done). Thread-safe: the
+    operator's thread calls `joints` while the world steps in another."""
+
+    phase: str
+    _cmd: F64  # the commanded fingertips (4, 3), rate-limited
+    _joints: F64  # their joints (12,)
+    _stalled_s: float
+    _t_last: float | None
+    _lock: threading.Lock
+
+    @abstractmethod
+    def _desired(self, t: float, dt: float) -> tuple[F64, float]: ...
+
+    def _ik(self, tips: F64) -> F64 | None:
+        """Joints for `tips` within the board's limits, or None: what the default `_move_to` uses."""
+        raise NotImplementedError(f"{type(self).__name__} needs _ik, or a _move_to of its own")
+
+    def joints(self, t: float) -> F64:
+        """The 12 joint travels (mm) to command at `t` s since the episode started."""
+        with self._lock:
+            dt = 0.0 if self._t_last is None else min(MAX_CALL_DT_S, max(0.0, t - self._t_last))
+            self._t_last = t
+            desired, speed = self._desired(t, dt)
+            step = desired - self._cmd
+            dist = np.linalg.norm(step, axis=-1, keepdims=True)
+            scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
+            before = self._cmd
+            self._move_to(self._cmd + step * scale)
+            # Stalled: the target is still away but reach lets the tips move no further.
+            moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
+            if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
+                self._stalled_s += dt
+            elif dt > 0.0:
+                self._stalled_s = 0.0
+            return self._joints.copy()
+
+    def pose(self, t: float) -> list[float]:
+        """`joints(t)` as a list: a `ScriptedOperator` pose."""
+        return [float(v) for v in self.joints(t)]
+
+    @property
+    def done(self) -> bool:
+        return self.phase == "hold"
+
+    def _move_to(self, tips: F64) -> None:
+        """Command `tips`, or as far towards them from the last command as reach allows."""
+        for frac in (1.0, 0.5, 0.25, 0.1):
+            cand = self._cmd + frac * (tips - self._cmd)
+            j = self._ik(cand)
+            if j is not None:
+                self._joints, self._cmd = j.reshape(3 * N_FINGERS), cand
+                return
+
+
+E = TypeVar("E", bound=TipPathExpert)
+
+
+def run_in_world(
+    world: World,
+    rng: np.random.Generator,
+    make: Callable[[World, np.random.Generator, F64], E],
+    start: F64,
+    duration_s: float,
+    dt: float = 0.02,
+    joint_speed_mm_s: float = 28.0,
+) -> tuple[bool, E]:
+    """One episode without boards: reset the world from `rng` with the hand at `start`, build the
+    expert (`make(world, rng, start)`), run it for `duration_s` with the joints rate-limited like the
+    DeltaHand's actuators. Returns (the task's success at the end, the expert)."""
+    world.reset(rng, joints_mm=start)
+    expert = make(world, rng, start.copy())
+    joints = start.copy()
+    for k in range(max(1, round(duration_s / dt))):
+        want = expert.joints(k * dt)
+        joints += np.clip(want - joints, -joint_speed_mm_s * dt, joint_speed_mm_s * dt)
+        world.set_joints(joints)
+        world.step(dt)
+    return world.success(), expert
+
+
+__all__ = ["MAX_CALL_DT_S", "TipPathExpert", "run_in_world"]
