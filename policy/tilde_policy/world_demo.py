@@ -527,6 +527,19 @@ def hand_and_world(workdir: Path, world: World) -> Iterator[tuple[DeltaHand, Wor
         yield hand, follower, cam
 
 
+def evaluate_on_hand(
+    ckpt: Path, out: Path, world: World, cfg: DemoConfig, con: Console
+) -> tuple[list[EvalEpisode], list[list[npt.NDArray[np.uint8]]]]:
+    """Stage 4: the checkpoint closed loop on a fresh virtual DeltaHand with `world` following it;
+    returns the episodes and the frames of the first few (for the mp4)."""
+    lp = load_policy(ckpt)
+    videos: list[list[npt.NDArray[np.uint8]]] = []
+    with hand_and_world(out / "hand_eval", world) as (hand, follower, cam):
+        hand.position_mode()
+        episodes = evaluate(lp, hand, world, follower, cam, cfg, con, videos)
+    return episodes, videos
+
+
 def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = None) -> DemoResult:
     """The whole main job; every stage's artefact lands under `out` (removed first). The rig is shut
     down while the policy trains: its two simulators, the world and the camera would take half the
@@ -594,11 +607,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
         f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner"
     )
     t = time.perf_counter()
-    lp = load_policy(ckpt)
-    videos: list[list[npt.NDArray[np.uint8]]] = []
-    with hand_and_world(out / "hand_eval", world) as (hand, follower, cam):
-        hand.position_mode()
-        res.evaluation = evaluate(lp, hand, world, follower, cam, cfg, con, videos)
+    res.evaluation, videos = evaluate_on_hand(ckpt, out, world, cfg, con)
     res.times_s["evaluate"] = time.perf_counter() - t
 
     con.print("[bold][5/5][/] results")
@@ -631,8 +640,8 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
 
 
 def evaluate_checkpoint(ckpt: Path, out: Path, cfg: DemoConfig | None = None, con: Console | None = None) -> DemoResult:
-    """Stage 4 and the figures alone: a trained checkpoint, K closed-loop episodes on a fresh rig and
-    world, results under `out` (removed first)."""
+    """Stage 4 and the figures alone: a trained checkpoint, K closed-loop episodes on a fresh virtual
+    DeltaHand and world, results under `out` (removed first)."""
     cfg = cfg if cfg is not None else DemoConfig()
     con = con if con is not None else Console(highlight=False)
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
@@ -641,11 +650,7 @@ def evaluate_checkpoint(ckpt: Path, out: Path, cfg: DemoConfig | None = None, co
     res = DemoResult(out, checkpoint=ckpt)
     t = time.perf_counter()
     con.print(f"[bold]evaluation[/] of {ckpt}: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner")
-    lp = load_policy(ckpt)
-    videos: list[list[npt.NDArray[np.uint8]]] = []
-    with hand_and_world(out / "hand_eval", World(BlockSlide())) as (hand, follower, cam):
-        hand.position_mode()
-        res.evaluation = evaluate(lp, hand, follower.world, follower, cam, cfg, con, videos)
+    res.evaluation, videos = evaluate_on_hand(ckpt, out, World(BlockSlide()), cfg, con)
     res.times_s["evaluate"] = time.perf_counter() - t
     if videos:
         res.video = write_video(videos, out / "evaluation.mp4")
