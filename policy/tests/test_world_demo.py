@@ -10,7 +10,7 @@ from pathlib import Path
 import av
 import numpy as np
 
-from tilde_policy.world_demo import DemoConfig, run_demo
+from tilde_policy.world_demo import DemoConfig, evaluate_checkpoint, run_demo
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.recorder import load_episode
 
@@ -49,3 +49,8 @@ def test_world_demo_smoke(tmp_path: Path) -> None:
     assert any((res.out / "plots").rglob("*.png"))
     summary = json.loads((res.out / "summary.json").read_text())
     assert 0.0 <= summary["success_rate"] <= 1.0
+
+    # --checkpoint: the same checkpoint evaluated again on a fresh hand and world, nothing retrained
+    again = evaluate_checkpoint(res.checkpoint, tmp_path / "again", cfg)
+    assert len(again.evaluation) == 1 and again.evaluation[0].seed == res.evaluation[0].seed
+    assert json.loads((tmp_path / "again" / "summary.json").read_text())["checkpoint"] == str(res.checkpoint)
