@@ -88,10 +88,16 @@ def test_video_file_loops_with_a_continuing_index(tmp_path: Path) -> None:
     cam.subscribe(frames.append)
     with cam:
         assert wait_until(lambda: len(frames) >= 12, 3.0)
-    assert [f.index for f in frames[:12]] == list(range(12))
-    assert frames[0].image.shape == (24, 32, 3)  # resized to (h, w)
-    levels = [round((float(f.image.mean()) - 20) / 40) for f in frames[:12]]
-    assert levels == [0, 1, 2, 3, 4] * 2 + [0, 1]
+        got = list(frames)
+        st = cam.stats()
+    index = [f.index for f in got]
+    # Real-time playback may skip frames on a busy machine; they are counted, and the index
+    # still runs on across the loop instead of restarting at 0.
+    assert index[0] == 0 and index[-1] >= 11 and all(b > a for a, b in itertools.pairwise(index))
+    assert st.dropped >= index[-1] + 1 - len(got)
+    assert got[0].image.shape == (24, 32, 3)  # resized to (h, w)
+    levels = [round((float(f.image.mean()) - 20) / 40) for f in got]
+    assert levels == [k % 5 for k in index]
 
 
 def test_slow_subscriber_never_blocks_latest_and_drops_are_counted() -> None:
