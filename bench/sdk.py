@@ -6,14 +6,20 @@
   own process, not counted), because no real board streams JOINT_STATE at 1 kHz: the
   DeltaHand's control loop, and so its stream, tops out at 500 Hz.
 - sdk.relay_latency_p99_ms: host-relayed twin (tilde_sdk.twin.Relay) between the
-  simavr TeleHand and the virtual DeltaHand, not wired to each other. From the
-  TeleHand's scan that the SLIDERS frame carries (SLIDERS.mcu_time_us, TeleHand clock;
-  the scan and the frame's bytes at 1 Mbaud take about 1.7 ms of it) to the
-  DeltaHand's firmware accepting the relayed SET_TARGETS (its trace, DeltaHand clock),
-  joined at the frame's sequence number; each board's clock is mapped to host time by
-  PINGs (see PingClock). `sdk.relay_host_p99_ms` is the host's share alone (SLIDERS read
-  to SET_TARGETS written). Run it on a quiet machine: the two simulators and the SDK
-  share its cores, and the figure moves with what else runs.
+  simavr TeleHand and the virtual DeltaHand, not wired to each other. From a TeleHand
+  SLIDERS frame (the firmware writing its last byte to UART0) to the DeltaHand's firmware
+  accepting the relayed SET_TARGETS (its trace), joined at the frame's scan time and the
+  SET_TARGETS sequence number. Both simulators run with --trace-wall, so every simulated
+  instant has the host CLOCK_MONOTONIC span of the run slice it ran in
+  (tilde_sdk.sim.wall_trace): the frame counts from its slice's start, the target from its
+  slice's end, an upper bound within two slices (~0.1 ms). Also printed:
+  - sdk.relay_scan_to_target_p99_ms: from the scan the frame carries (SLIDERS.mcu_time_us),
+    which adds the firmware's 12-channel scan and the frame's bytes at 1 Mbaud (~2.6 ms);
+  - sdk.relay_host_p99_ms: the host's share alone (SLIDERS read to SET_TARGETS written);
+  - sdk.relay_latency_calm_p99_ms: the frames whose path met no host pause. A separate
+    process sleeping 0.5 ms at a time records when it woke more than 2 ms late; on this
+    project's VMs that happens 50-110 times in 10 s (4-10 % of the time, up to 100 ms,
+    even under SCHED_FIFO: the guest itself stops), and the end-to-end p99 moves with it.
 - sdk.recorder_drop_frames_10min: frames the recorder lost while recording both 1 kHz
   streams plus a 30 fps 240x320 camera for 10 minutes (`--minutes`): writer-queue drops,
   sequence gaps on the links, and gaps in the recorded rows' sequence numbers. Frames a
@@ -27,7 +33,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import resource
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -45,6 +50,7 @@ SOURCE = ROOT / "bench" / "frame_source.py"
 from tilde_sdk.camera import SyntheticCamera, pattern  # noqa: E402
 from tilde_sdk.deltahand import DeltaHand  # noqa: E402
 from tilde_sdk.device import Device  # noqa: E402
+from tilde_sdk.protocol import messages as m  # noqa: E402
 from tilde_sdk.recorder import (  # noqa: E402
     RecordingSession,
     SessionConfig,
@@ -55,6 +61,7 @@ from tilde_sdk.recorder import (  # noqa: E402
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand  # noqa: E402
 from tilde_sdk.sim.rig import ScriptedOperator, sine_pose  # noqa: E402
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand  # noqa: E402
+from tilde_sdk.sim.wall_trace import read_wall_map, uart_frames  # noqa: E402
 from tilde_sdk.telehand import TeleHand  # noqa: E402
 from tilde_sdk.twin import Forwarded, Relay  # noqa: E402
 
@@ -156,91 +163,108 @@ def _trace_targets(trace: Path) -> dict[int, list[int]]:
     return out
 
 
-class PingClock:
-    """MCU us -> host s from PINGs every few tens of ms. A PONG carries the board's time at
-    the PING's decode (mcu_rx) and at the PONG's queueing (mcu_tx), so the offset
-    (host - mcu) lies between send - mcu_rx and receive - mcu_tx. Samples whose bracket
-    is at most `max_width_s` wide are kept and their midpoints used: the error is within
-    half that width. A simulator that was not scheduled for a while loses that time (its
-    clock steps back against the host's), so an event is mapped only when the samples on
-    both sides of it agree; other events are counted as unmapped, not guessed."""
+# A process of its own that only sleeps 0.5 ms at a time and reports when it woke late: what
+# the relay's processes suffer from the host itself (on a VM, pauses of the whole guest).
+PAUSE_PROBE = """
+import sys, time
+end, last, out = time.monotonic() + float(sys.argv[1]), time.monotonic(), []
+while last < end:
+    time.sleep(0.0005)
+    now = time.monotonic()
+    if now - last > 0.002:
+        out.append(f"{last:.6f} {now:.6f}")
+    last = now
+print("\\n".join(out))
+"""
 
-    def __init__(self, max_width_s: float = 0.002, agree_s: float = 0.0005, reach_us: int = 60_000) -> None:
-        self.samples: list[tuple[int, float]] = []  # (mcu us at decode, offset s)
-        self.max_width_s, self.agree_s, self.reach_us = max_width_s, agree_s, reach_us
 
-    def ping(self, dev: Device) -> None:
-        t0 = time.monotonic()
-        rtt, pong = dev.ping()
-        lo = t0 - pong.mcu_rx_us / 1e6
-        hi = t0 + rtt - pong.mcu_tx_us / 1e6
-        if 0.0 <= hi - lo <= self.max_width_s:
-            self.samples.append((pong.mcu_rx_us, (lo + hi) / 2))
-
-    def finish(self) -> None:
-        self.samples.sort()
-        self._m = np.asarray([s[0] for s in self.samples], dtype=np.int64)
-
-    def to_host(self, mcu_us: int) -> float | None:
-        i = int(np.searchsorted(self._m, mcu_us))
-        if i == 0 or i >= len(self.samples):
-            return None
-        (m0, o0), (m1, o1) = self.samples[i - 1], self.samples[i]
-        if mcu_us - m0 > self.reach_us or m1 - mcu_us > self.reach_us or abs(o1 - o0) > self.agree_s:
-            return None
-        return mcu_us / 1e6 + (o0 + o1) / 2
+def _overlaps(spans: npt.NDArray[np.float64], t0: float, t1: float) -> bool:
+    """Does [t0, t1] meet any of the (sorted, disjoint) spans?"""
+    i = int(np.searchsorted(spans[:, 1], t0)) if len(spans) else 0
+    return i < len(spans) and spans[i, 0] <= t1
 
 
 def bench_relay(seconds: float) -> None:
     forwarded: list[Forwarded] = []
-    clk_t, clk_h = PingClock(), PingClock()
     with tempfile.TemporaryDirectory() as tmp:
-        trace = Path(tmp) / "hand.trace"
-        with VirtualTeleHand(mode="realtime", eeprom=Path(tmp) / "e.bin") as tsim, VirtualDeltaHand(
-            mode="realtime", storage=Path(tmp) / "f.bin", trace=trace
-        ) as hsim, TeleHand(tsim.uart0) as tele, DeltaHand(hsim.host) as hand:
+        ttrace, htrace = Path(tmp) / "tele.trace", Path(tmp) / "hand.trace"
+        wall = ["--trace-wall"]
+        with (
+            VirtualTeleHand(mode="realtime", eeprom=Path(tmp) / "e.bin", trace=ttrace, extra_args=wall) as tsim,
+            VirtualDeltaHand(mode="realtime", storage=Path(tmp) / "f.bin", trace=htrace, extra_args=wall) as hsim,
+            TeleHand(tsim.uart0) as tele,
+            DeltaHand(hsim.host) as hand,
+        ):
             op = ScriptedOperator(tsim)
             op.play(lambda t: [10.0] * 12)
             time.sleep(0.3)
             with Relay(tele, hand, on_forward=forwarded.append) as relay:
                 hand.position_mode()
                 op.play(sine_pose(amplitude_mm=3.0))
-                end = time.monotonic() + seconds
-                while time.monotonic() < end:
-                    clk_t.ping(tele)
-                    clk_h.ping(hand)
-                    time.sleep(0.02)
+                probe = subprocess.Popen(
+                    [sys.executable, "-c", PAUSE_PROBE, str(seconds)], stdout=subprocess.PIPE, text=True
+                )
+                pauses_text, _ = probe.communicate()
                 stats = relay.stats()
             op.stop()
-        accepted = _trace_targets(trace)
-    clk_t.finish()
-    clk_h.finish()
-    lat: list[float] = []
+        # The simulators flush their traces on exit; both are closed here.
+        accepted = _trace_targets(htrace)
+        frame_end = {p.message.mcu_time_us: c for c, p in uart_frames(ttrace) if isinstance(p.message, m.Sliders)}
+        tmap, hmap = read_wall_map(ttrace), read_wall_map(htrace)
+    pauses = np.asarray([[float(x) for x in ln.split()] for ln in pauses_text.split("\n") if ln.strip()]).reshape(-1, 2)
+    rows: list[tuple[float, float, float, bool]] = []  # (frame to target, scan to target, host share) ms, paused
     unmapped = 0
     for f in forwarded:
-        hand_times = [clk_h.to_host(t) for t in accepted.get(f.seq, ())]
-        # sequence numbers wrap at 65536: the first acceptance after the frame was sent
-        after = [t for t in hand_times if t is not None and t > f.host_time - 0.005]
-        t_scan = clk_t.to_host(f.source_mcu_us)
-        if not after or t_scan is None:
+        # Each board instant ran within its simulator's run slice (`wall` lines): the frame
+        # counts from the earliest its last byte can have left the TeleHand, the target from
+        # the latest the DeltaHand can have accepted it: an upper bound, within two slices.
+        sent = tmap.bounds(frame_end[f.source_mcu_us]) if f.source_mcu_us in frame_end else None
+        # micros() = cycles / 16 a few us after start, so cycle 16 * us is at or before the scan
+        scan = tmap.bounds(16 * f.source_mcu_us)
+        # Sequence numbers wrap at 65536: the first acceptance after the source frame arrived (the
+        # DeltaHand often has it before the host's write() call has returned).
+        ends = [hb[1] for t in accepted.get(f.seq, ()) if (hb := hmap.bounds(1000 * t + 999)) is not None]
+        after = [t for t in ends if t >= f.source_host_time]
+        if sent is None or scan is None or not after:
             unmapped += 1
             continue
-        lat.append((min(after) - t_scan) * 1e3)
-    if not lat:
+        t_acc = min(after)
+        paused = _overlaps(pauses, scan[0], t_acc)
+        host_ms = (f.host_time - f.source_host_time) * 1e3
+        rows.append(((t_acc - sent[0]) * 1e3, (t_acc - scan[0]) * 1e3, host_ms, paused))
+    if not rows:
         print("# relay: no frame matched")
         return
-    a = np.asarray(lat)
-    p99 = float(np.percentile(a, 99))
+    a = np.asarray([r[:3] for r in rows])
+    calm = a[[not r[3] for r in rows]]
+    p99 = float(np.percentile(a[:, 0], 99))
     print(
-        f"BENCH sdk.relay_latency_p99_ms {p99:.2f} ms (target <= 5; {len(a)} of {len(forwarded)} frames; "
-        f"{unmapped} fell in a simulator stall or had no PING close enough)"
+        f"BENCH sdk.relay_latency_p99_ms {p99:.2f} ms (target <= 5; TeleHand frame sent to DeltaHand target "
+        f"accepted, {len(a)} of {len(forwarded)} frames; {unmapped} outside the traced slices)"
     )
+    if len(calm):
+        print(
+            f"BENCH sdk.relay_latency_calm_p99_ms {np.percentile(calm[:, 0], 99):.2f} ms (the {len(calm)} frames "
+            f"whose path met no host pause)"
+        )
+    scan_p99 = float(np.percentile(a[:, 1], 99))
+    print(f"BENCH sdk.relay_scan_to_target_p99_ms {scan_p99:.2f} ms (from the scan the frame carries)")
     print(f"BENCH sdk.relay_host_p99_ms {stats.latency_p99_ms:.2f} ms (SLIDERS read to SET_TARGETS written)")
     print(f"BENCH sdk.relay_rate_hz {stats.board_rate_hz:.0f} Hz (target >= 500, per TeleHand second)")
+    q = np.percentile(a, [50, 99], axis=0)
     print(
-        f"# median {statistics.median(lat):.2f} ms, min {a.min():.2f} ms, max {a.max():.2f} ms; "
+        f"# median / p99 ms: frame to target {q[0, 0]:.2f} / {q[1, 0]:.2f}, scan to target {q[0, 1]:.2f} / "
+        f"{q[1, 1]:.2f}, host share {q[0, 2]:.2f} / {q[1, 2]:.2f}; max frame to target {a[:, 0].max():.2f}; "
         f"forwarded {stats.forwarded}, dropped {stats.dropped}"
     )
+    paused_s = float(np.sum(pauses[:, 1] - pauses[:, 0])) if len(pauses) else 0.0
+    longest = float(np.max(pauses[:, 1] - pauses[:, 0])) * 1e3 if len(pauses) else 0.0
+    print(
+        f"# host pauses (a 0.5 ms sleeper woke > 2 ms late): {len(pauses)} in {seconds:g} s, {paused_s * 1e3:.0f} ms "
+        f"in all, longest {longest:.1f} ms; {len(a) - len(calm)} frames met one"
+    )
+    slices = [float(np.percentile((mp.wall1 - mp.wall0) * 1e3, 99)) for mp in (tmap, hmap)]
+    print(f"# run slices p99 (the bound's slack each side): TeleHand {slices[0]:.3f} ms, DeltaHand {slices[1]:.3f} ms")
 
 
 def main() -> None:

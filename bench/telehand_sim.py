@@ -10,6 +10,8 @@ Prints `BENCH <name> <value> <unit>` lines. Run with `make bench B=telehand`.
   that carries it (its delimiter's stamp + one byte time), over many steps at random
   phases; also with the other 11 sliders moving all the while (_others_moving).
 - telehand.cpu_idle_pct: the firmware's own idle measure (STATS.idle_permille).
+- telehand.sim_host_cpu_pct: what the simulator itself costs the host in realtime mode,
+  in % of one core (every rig run pays it; 96 % before slices had a 50 us minimum).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import os
 import random
 import statistics
 import tempfile
@@ -115,6 +118,18 @@ def step_latency(sim: VirtualTeleHand, trace: Path, steps: int, others_moving: b
     return p99, statistics.median(lat_ms), lat_ms[-1], len(lat_ms)
 
 
+def process_cpu_pct(pid: int, seconds: float) -> float:
+    """CPU of process `pid` over `seconds` of wall time, in % of one core (/proc/PID/stat)."""
+
+    def cpu_s() -> float:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    c0, t0 = cpu_s(), time.monotonic()
+    time.sleep(seconds)
+    return (cpu_s() - c0) / (time.monotonic() - t0) * 100.0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds per rate measurement")
@@ -160,6 +175,11 @@ def main() -> None:
         assert dev.get_param("HOST_BAUD") == 115200
         rate_115k, _ = sliders_rate(dev, sim, args.seconds)
         print(f"BENCH telehand.stream_hz_115200 {rate_115k:.1f} Hz (frames beyond the link are dropped and counted)")
+    with VirtualTeleHand(mode="realtime", eeprom=tmp / "eeprom2.bin") as sim, Device(sim.uart0) as dev:
+        dev.set_param("TWIN_ENABLE", 0)
+        dev.set_param("SLIDERS_HZ", 1000)
+        pct = process_cpu_pct(sim.pid, args.seconds)
+        print(f"BENCH telehand.sim_host_cpu_pct {pct:.0f} % of a host core (realtime, SLIDERS 1 kHz read by the host)")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@
  *
  *   telehand_sim --elf PATH [--uart0 pty|tcp:PORT] [--uart1 pty|tcp:PORT]
  *                [--control tcp:PORT|stdin] [--mode realtime|fast|lockstep]
- *                [--eeprom FILE] [--trace FILE] [--seconds S] [--simavr-uart-timing]
+ *                [--eeprom FILE] [--trace FILE] [--trace-wall] [--seconds S] [--simavr-uart-timing]
  *                [--verbose]
  *
  *   UART0 (host link) and UART1 (twin link) are each a pty or a TCP socket on
@@ -158,6 +158,7 @@ typedef struct {
   uint32_t freq;
   sim_mode_t mode;
   int verbose;
+  int trace_wall; /* a `wall` line per run slice: host CLOCK_MONOTONIC around it */
   int simavr_uart_timing;
   const char* elf_path;
 
@@ -370,6 +371,20 @@ static void trace_byte_at(uint64_t cycle, const char* ev, uint8_t b) {
   *p++ = ' ';
   *p++ = hex[b >> 4];
   *p++ = hex[b & 15u];
+  *p++ = '\n';
+  g.trace_len += (size_t)(p - start);
+}
+
+static void trace_wall_line(uint64_t cycle, uint64_t ns0, uint64_t ns1) {
+  if (g.trace == NULL) {
+    return;
+  }
+  char* const start = trace_reserve(80);
+  char* p = put_u64(start, cycle);
+  memcpy(p, " wall ", 6);
+  p = put_u64(p + 6, ns0);
+  *p++ = ' ';
+  p = put_u64(p, ns1);
   *p++ = '\n';
   g.trace_len += (size_t)(p - start);
 }
@@ -1628,7 +1643,10 @@ static int main_loop(void) {
         g.rt_cycle0 = now;
         target = now;
       }
-      if (target > now) {
+      /* Run only once a whole slice is due: slices cut to the few cycles that came due
+       * while the last one ran cost more in overhead than they simulate, and kept the
+       * process spinning on a full core at barely real time. */
+      if (target >= now + slice_rt) {
         stop = target < now + slice_max ? target : now + slice_max;
       } else {
         wait_s = (double)(now + slice_rt - target) / (double)g.freq;
@@ -1657,7 +1675,12 @@ static int main_loop(void) {
       uart_probe_peer(&g.uart[i], 0.0, 1); /* no output lost to a port opened just now */
       uart_feed(&g.uart[i]);
     }
+    const double t0 = g.trace_wall ? wall_now() : 0.0;
     const int state = run_until(stop);
+    if (g.trace_wall) { /* what ran from `now` executed between t0 and t1 on the host's clock */
+      const double t1 = wall_now();
+      trace_wall_line(now, (uint64_t)(t0 * 1e9 + 0.5), (uint64_t)(t1 * 1e9 + 0.5));
+    }
     for (int i = 0; i < 2; ++i) {
       uart_write(&g.uart[i]);
     }
@@ -1685,7 +1708,7 @@ static void usage(FILE* f, const char* argv0) {
   fprintf(f,
           "usage: %s --elf PATH [--uart0 pty|tcp:PORT] [--uart1 pty|tcp:PORT]\n"
           "       [--control tcp:PORT|stdin] [--mode realtime|fast|lockstep] [--eeprom FILE]\n"
-          "       [--trace FILE] [--seconds S] [--simavr-uart-timing] [--verbose]\n"
+          "       [--trace FILE] [--trace-wall] [--seconds S] [--simavr-uart-timing] [--verbose]\n"
           "TCP ports bind 127.0.0.1; port 0 picks a free one. See firmware/sim/README.md.\n",
           argv0);
 }
@@ -1718,6 +1741,8 @@ static void parse_args(int argc, char** argv) {
       exit(0);
     } else if (strcmp(a, "--verbose") == 0 || strcmp(a, "-v") == 0) {
       g.verbose = 1;
+    } else if (strcmp(a, "--trace-wall") == 0) {
+      g.trace_wall = 1;
     } else if (strcmp(a, "--simavr-uart-timing") == 0) {
       g.simavr_uart_timing = 1;
     } else if (!has_value) {

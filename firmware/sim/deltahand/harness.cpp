@@ -7,6 +7,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <stdexcept>
 
 namespace tilde {
@@ -254,7 +255,8 @@ int Harness::loop() {
         rt_sim0_ = now;
         target = now;
       }
-      if (target > now) {
+      // Run only once a whole slice is due (tiny slices are all overhead; telehand_sim.c).
+      if (target >= now + kSliceRtNs) {
         stop = target < now + kSliceNs ? target : now + kSliceNs;
       } else {
         wait_s = static_cast<double>(now + kSliceRtNs - target) * 1e-9;
@@ -281,7 +283,13 @@ int Harness::loop() {
     twin_->probe_peer(true);
     const double t0 = wall_now();
     board_->run_until(stop);
-    busy_s_ += wall_now() - t0;
+    const double t1 = wall_now();
+    busy_s_ += t1 - t0;
+    if (o_.trace_wall) {  // what ran from `now` executed between t0 and t1 on the host's clock
+      trace_.line(now, "wall %llu %llu %llu", static_cast<unsigned long long>(now),
+                  static_cast<unsigned long long>(std::llround(t0 * 1e9)),
+                  static_cast<unsigned long long>(std::llround(t1 * 1e9)));
+    }
     busy_ns_ += board_->now_ns() - now;
     move_output();
   }

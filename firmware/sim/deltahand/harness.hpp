@@ -35,6 +35,7 @@ struct HarnessOptions {
   uint64_t limit_ns = 0;  // --seconds; 0 = none
   bool verbose = false;
   bool fail_on_violation = false;
+  bool trace_wall = false;  // a `wall` line per run slice: host CLOCK_MONOTONIC around it
 };
 
 // Exit statuses.

@@ -29,7 +29,7 @@ using tilde::sim::TimeMode;
 const char kUsage[] =
     "usage: deltahand_sim [--host pty|tcp:PORT] [--twin pty|tcp:PORT|dev:PATH]\n"
     "       [--control tcp:PORT|stdin] [--mode realtime|fast|lockstep] [--storage FILE]\n"
-    "       [--trace FILE] [--trace-host] [--seconds S] [--seed N] [--verbose] [--fail-on-violation]\n"
+    "       [--trace FILE] [--trace-host] [--trace-wall] [--seconds S] [--seed N] [--verbose] [--fail-on-violation]\n"
     "       plant:  [--start-um UM] [--load PER_S] [--load-rest-um UM] [--vmax MM_S] [--dead-zone F]\n"
     "               [--tau-ms MS] [--backlash-um UM] [--noise-mv MV] [--open-mv MV]\n"
     "       board:  [--step-cpu-us US] [--loop-cpu-us US] [--byte-cpu-us US] [--idle-us US] [--i2c-gap-us US]\n"
@@ -66,6 +66,10 @@ HarnessOptions parse_args(int argc, char** argv) {
     }
     if (a == "--trace-host") {
       o.board.trace_host = true;
+      continue;
+    }
+    if (a == "--trace-wall") {
+      o.trace_wall = true;
       continue;
     }
     if (a == "--fail-on-violation") {
