@@ -57,3 +57,30 @@ def test_expert_ends_back_at_the_rest_pose() -> None:
     assert ok and expert.done
     assert np.abs(expert.joints(7.0) - rest_joints()).max() < 0.3
     assert w.success()  # going home did not disturb the block
+
+
+def test_the_push_slows_down_over_its_last_millimetres() -> None:
+    """Fast far from the goal, at most `final_speed_mm_s` (plus the lateral wobble's share) within
+    a mm of where the push ends: a policy's open-loop timing error then costs little distance."""
+    w = World(BlockSlide())
+    rest = rest_joints()
+    rng = np.random.default_rng(4)
+    w.reset(rng, joints_mm=rest)
+    e = BlockSlideExpert(w, rng, start_joints_mm=rest)
+    dt, joints = 0.02, rest.copy()
+    near: list[float] = []
+    far: list[float] = []
+    for k in range(int(6.0 / dt)):
+        before = e._cmd.copy()
+        phase = e.phase
+        joints += np.clip(e.joints(k * dt) - joints, -28.0 * dt, 28.0 * dt)
+        w.set_joints(joints)
+        w.step(dt)
+        if phase == "push" and e.phase == "push":
+            centre, _ = e._block()
+            dist = float(np.linalg.norm(e.goal - centre))
+            speed = float(np.max(np.linalg.norm(e._cmd - before, axis=-1))) / dt
+            (near if dist < e.stop + 1.0 else far if dist > e.stop + e.c.slow_within_mm else []).append(speed)
+    assert far and near
+    assert max(far) > 0.9 * e.push_speed > 2.0 * e.c.final_speed_mm_s
+    assert float(np.median(near)) <= e.c.final_speed_mm_s * 1.4

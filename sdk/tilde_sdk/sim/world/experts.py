@@ -23,7 +23,9 @@ is the hard part: no fingertip can pass over the 20 mm block, and no single fing
 3. push: each tick, the pushers' targets sit `depth` mm inside the face on the line from the block's
    *current* centre to the goal (closed loop on the world state), moved at a bounded speed. A block
    that drifts off the line is not dragged back sideways (rubber tips on its face would drag it the
-   wrong way): the pushers back off and line up again (`realigns`).
+   wrong way): the pushers back off and line up again (`realigns`). Over the last `slow_within_mm`
+   the push slows to `final_speed_mm_s`, so where a policy that runs its chunks open loop stops
+   depends little on its timing.
 4. hand-over: at a segment's end (or when reach stalls the push: a new plan from the block's state,
    `replans`) the pushers back off along the line and the next segment lines up.
 5. retreat: once the block's centre is within `stop_mm` of the goal, the pushers back off; then the
@@ -71,6 +73,10 @@ class BlockSlideExpertConfig:
     gap_mm: tuple[float, float] = (3.0, 5.0)  # off the face when lined up, before pushing
     pair_half_spacing_mm: tuple[float, float] = (9.0, 11.0)
     stop_mm: tuple[float, float] = (0.6, 1.4)  # block centre to goal when the push ends
+    # The last few mm go slowly: a policy executes its chunks open loop (0.8 s in the demo), so
+    # where it stops is the push speed times its timing error; 5 mm/s there keeps that within ~1 mm.
+    final_speed_mm_s: float = 5.0
+    slow_within_mm: float = 6.0  # of the stop distance
     start_delay_s: tuple[float, float] = (0.0, 0.3)
     wobble_mm: tuple[float, float] = (0.0, 1.0)  # amplitude of the slow lateral wobble while pushing
     park_out_mm: float = 20.0  # idle fingers: this far outward from their centre...
@@ -377,6 +383,16 @@ class BlockSlideExpert(TipPathExpert):
     def _progress(self, centre: F64) -> float:
         return float((centre - self.start) @ self.d0) / max(self.dist0, 1e-9)
 
+    def _push_speed_at(self, dist: float) -> float:
+        """The push's speed with the block `dist` mm from the goal: slowing linearly to the final speed
+        over the last `slow_within_mm` before the stop distance."""
+        c = self.c
+        if c.slow_within_mm <= 0.0:
+            return self.push_speed
+        f = min(1.0, max(0.0, (dist - self.stop) / c.slow_within_mm))
+        final = min(c.final_speed_mm_s, self.push_speed)
+        return final + (self.push_speed - final) * f
+
     def _desired(self, t: float, dt: float) -> tuple[F64, float]:
         """(target fingertips (4, 3), speed mm/s) of the current phase; advances the phase (its stall
         and timing checks use `_stalled_s` and `t`, not `dt`)."""
@@ -420,7 +436,7 @@ class BlockSlideExpert(TipPathExpert):
                 n = np.array([-dp[1], dp[0]])
                 off = float(np.max(np.abs((self._cmd[idx, :2] - target[:, :2]) @ n)))
                 if off <= self.c.realign_mm:
-                    return self._tips_for(mode, target), self.push_speed
+                    return self._tips_for(mode, target), self._push_speed_at(dist)
                 self.realigns += 1
                 self._seg_realigns += 1
                 if self._seg_realigns > MAX_REALIGNS:  # this configuration cannot hold the line: replan
