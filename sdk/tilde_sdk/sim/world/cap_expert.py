@@ -36,13 +36,11 @@ target out of reach is approached as far as reach allows.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass, fields
 
 import numpy as np
 import numpy.typing as npt
 
-from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
 from ...kinematics import HandKinematics, UnreachableError
 from .experts import BlockSlideExpertConfig, rest_joints
@@ -151,14 +149,8 @@ class CapTwistExpert(TipPathExpert):
         config: CapTwistExpertConfig | None = None,
         start_joints_mm: npt.ArrayLike | None = None,
     ) -> None:
-        task = world.task
-        if not isinstance(task, CapTwist):
-            raise TypeError(f"CapTwistExpert needs a CapTwist world, got {type(task).__name__}")
-        self.world, self.task = world, task
-        self.kin = world.kinematics
-        self.limits: tuple[float, float] = DEFAULT_LIMITS_MM  # the firmware clips beyond them
+        self.task = task = self._bind(world, CapTwist)
         self.c = c = config if config is not None else CapTwistExpertConfig()
-        self.tip_r = world.config.tip.radius_mm
 
         def u(r: tuple[float, float]) -> float:
             return float(rng.uniform(*r))
@@ -211,9 +203,6 @@ class CapTwistExpert(TipPathExpert):
         self.strokes = 0
         self.done_at_s: float | None = None  # when the hand was back at rest (t of joints())
         self.phase = "wait"
-        self._stalled_s = 0.0
-        self._t_last: float | None = None
-        self._lock = threading.Lock()
 
     # ---- geometry ---------------------------------------------------------------------------
     def _remaining(self) -> float:

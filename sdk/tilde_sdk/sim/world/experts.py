@@ -40,13 +40,11 @@ are rate-limited in Cartesian space, like an operator's hand, and converted to j
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
 from ...kinematics import HandKinematics, UnreachableError
 from .tasks import BlockSlide
@@ -131,15 +129,9 @@ class BlockSlideExpert(TipPathExpert):
         config: BlockSlideExpertConfig | None = None,
         start_joints_mm: npt.ArrayLike | None = None,
     ) -> None:
-        task = world.task
-        if not isinstance(task, BlockSlide):
-            raise TypeError(f"BlockSlideExpert needs a BlockSlide world, got {type(task).__name__}")
-        self.world, self.task = world, task
-        self.kin = world.kinematics
-        # Plans stay inside the stock board's target limits: the firmware clips beyond them (19 mm).
-        self.limits: tuple[float, float] = DEFAULT_LIMITS_MM
+        # Plans stay inside the stock board's target limits (`limits`): the firmware clips beyond them.
+        self.task = task = self._bind(world, BlockSlide)
         self.c = c = config if config is not None else BlockSlideExpertConfig()
-        self.tip_r = world.config.tip.radius_mm
 
         def u(r: tuple[float, float]) -> float:
             return float(rng.uniform(*r))
@@ -168,7 +160,6 @@ class BlockSlideExpert(TipPathExpert):
         self._d_push: F64 = self.d0.copy()
         self._retreat_from: F64 = np.zeros((0, 3))
         self._rng = rng
-        self._stalled_s = 0.0
         self._replan = False
         self.replans = 0
         self.plan = self._plan(rng)
@@ -176,9 +167,7 @@ class BlockSlideExpert(TipPathExpert):
         self.realigns = 0
         self._seg_realigns = 0
         self.phase = "wait"
-        self._t_last: float | None = None
         self._t_phase = 0.0
-        self._lock = threading.Lock()
 
     # ---- geometry ---------------------------------------------------------------------------
     def _block(self) -> tuple[F64, float]:

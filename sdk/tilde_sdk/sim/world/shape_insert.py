@@ -67,7 +67,6 @@ a finger at the edge of its reach slides along it instead of stopping.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -75,7 +74,6 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
 from ...kinematics import HandKinematics, UnreachableError
 from .experts import BlockSlideExpertConfig, rest_joints
@@ -658,15 +656,9 @@ class ShapeInsertExpert(TipPathExpert):
         config: ShapeInsertExpertConfig | None = None,
         start_joints_mm: npt.ArrayLike | None = None,
     ) -> None:
-        task = world.task
-        if not isinstance(task, ShapeInsert):
-            raise TypeError(f"ShapeInsertExpert needs a ShapeInsert world, got {type(task).__name__}")
-        self.world, self.task = world, task
+        self.task = task = self._bind(world, ShapeInsert)
         self.flower = task.flower
-        self.kin = world.kinematics
-        self.limits: tuple[float, float] = DEFAULT_LIMITS_MM  # the firmware clips targets beyond these
         self.c = c = config if config is not None else ShapeInsertExpertConfig()
-        self.tip_r = world.config.tip.radius_mm
         self._rng = rng
 
         def u(r: tuple[float, float]) -> float:
@@ -700,9 +692,7 @@ class ShapeInsertExpert(TipPathExpert):
         self._yaw_goal = yaw + self.plan.turn_rad  # the orientation the plan turns to (hole + k periods)
         self.phase = "wait"
         self.regrasps = 0
-        self._t_last: float | None = None
         self._t_phase = 0.0
-        self._stalled_s = 0.0
         self._grip = _Grip(CARRIER, self.plan.final_axis_rad - self.plan.turn_rad)
         self._p_move = 0.0  # the carry's progress: translation and rotation, 0..1 each
         self._p_turn = 0.0
@@ -710,7 +700,6 @@ class ShapeInsertExpert(TipPathExpert):
         self._parked: F64 = self._rest_tips.copy()  # where fingers out of the current pinch wait
         self._retreat_from: F64 = np.zeros((2, 3))
         self._flips = 0  # approach: times the way round was switched after getting stuck
-        self._lock = threading.Lock()
 
     # ---- geometry ---------------------------------------------------------------------------
     def _block(self) -> tuple[F64, float]:

@@ -12,7 +12,9 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from ...deltahand import DEFAULT_LIMITS_MM
 from ...geometry import N_FINGERS
+from ...kinematics import HandKinematics
 from .world import World
 
 F64 = npt.NDArray[np.float64]
@@ -21,20 +23,40 @@ F64 = npt.NDArray[np.float64]
 MAX_CALL_DT_S = 0.05
 
 
+TaskT = TypeVar("TaskT")
+
+
 class TipPathExpert(ABC):
     """Subclasses implement `_desired(t, dt)` -> (target fingertips (4, 3) mm, speed mm/s), which
     also advances their phases, and `_ik(tips)` -> joints within the board's limits or None (or a
-    `_move_to` of their own); their
-    __init__ sets the attributes below (`_cmd` the commanded tips from the start pose, `_t_last`
-    None, `_stalled_s` 0, a fresh `_lock`) and `phase` ("hold" when done). Thread-safe: the
+    `_move_to` of their own); their __init__ calls `_bind` first, then sets `_cmd` (the commanded
+    tips from the start pose), `_joints` and `phase` ("hold" when done). Thread-safe: the
     operator's thread calls `joints` while the world steps in another."""
 
+    world: World
+    kin: HandKinematics
+    limits: tuple[float, float]  # the board's target limits: the firmware clips beyond them
+    tip_r: float  # fingertip radius, mm
     phase: str
     _cmd: F64  # the commanded fingertips (4, 3), rate-limited
     _joints: F64  # their joints (12,)
     _stalled_s: float
     _t_last: float | None
     _lock: threading.Lock
+
+    def _bind(self, world: World, task_type: type[TaskT]) -> TaskT:
+        """What every expert's __init__ begins with: the world's task, checked to be a `task_type`
+        (returned), the world, its kinematics, the limits, the tip radius and a fresh run state."""
+        task = world.task
+        if not isinstance(task, task_type):
+            raise TypeError(f"{type(self).__name__} needs a {task_type.__name__} world, got {type(task).__name__}")
+        self.world, self.kin = world, world.kinematics
+        self.limits = DEFAULT_LIMITS_MM
+        self.tip_r = world.config.tip.radius_mm
+        self._stalled_s = 0.0
+        self._t_last = None
+        self._lock = threading.Lock()
+        return task
 
     @abstractmethod
     def _desired(self, t: float, dt: float) -> tuple[F64, float]: ...
