@@ -15,6 +15,7 @@ from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direc
 from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, table, train_and_score, write_results
 from tilde_policy.evaluation.task_specs import TASK_SPECS, task_spec
 from tilde_policy.runner import load_policy
+from tilde_policy.world_demo import DemoConfig
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
@@ -134,6 +135,13 @@ def test_every_task_spec_builds_its_world_and_expert() -> None:
             expert = spec.expert()(world, np.random.default_rng(0), rest)
             assert np.asarray(expert.joints(0.0)).shape == (12,), name
             assert world.task is not None and np.isfinite(spec.error(world.task.info())), name
+        demo_task = spec.demonstration_task()
+        assert type(demo_task) is type(spec.task(None)), name
+    # Block Slide's demonstrations are recorded as the main job records them (near starts); its
+    # evaluation resets never start near the goal.
+    demo, evaluation = task_spec("block_slide").demonstration_task(), task_spec("block_slide").task(None)
+    assert isinstance(demo, BlockSlide) and isinstance(evaluation, BlockSlide)
+    assert demo.near_start_p == DemoConfig().near_start_p > 0.0 and evaluation.near_start_p == 0.0
     with pytest.raises(ValueError, match="unknown task 'push_t'"):
         task_spec("push_t")
     with pytest.raises(ValueError, match="unknown task"):

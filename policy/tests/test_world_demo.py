@@ -9,6 +9,7 @@ from pathlib import Path
 
 import av
 import numpy as np
+import pytest
 
 from tilde_policy.world_demo import DemoConfig, evaluate_checkpoint, run_demo
 from tilde_sdk.dataset import ReplayBuffer
@@ -54,3 +55,9 @@ def test_world_demo_smoke(tmp_path: Path) -> None:
     again = evaluate_checkpoint(res.checkpoint, tmp_path / "again", cfg)
     assert len(again.evaluation) == 1 and again.evaluation[0].seed == res.evaluation[0].seed
     assert json.loads((tmp_path / "again" / "summary.json").read_text())["checkpoint"] == str(res.checkpoint)
+
+
+def test_demo_config_rejects_a_near_start_share_outside_0_1() -> None:
+    for bad in (-0.2, 1.2):
+        with pytest.raises(ValueError, match="near_start_p must be in"):
+            DemoConfig(near_start_p=bad)

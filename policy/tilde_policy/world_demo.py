@@ -79,6 +79,9 @@ class DemoConfig:
     n_videos: int = 3  # evaluation episodes written to the mp4
     n_episode_plots: int = 2  # demonstrations plotted (desired against actual, rates, mapping error)
     expert_modes: str = "any"  # BlockSlideExpertConfig.modes: "any" is the multimodal expert (docs/world.md)
+    # The share of demonstrations that start with the block 4.5-8 mm short of the goal, the hand at
+    # rest (BlockSlide.near_start_p): where a policy that stopped short ends up (docs/world.md).
+    near_start_p: float = 0.2
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
@@ -92,6 +95,10 @@ class DemoConfig:
     down_dims: tuple[int, ...] = (32, 64, 128)  # ~8 steps/s at batch 64 on the 2 idle cores
     num_inference_steps: int = 10
     mlp_dims: tuple[int, ...] = (512, 512, 256)  # BC and IBC (ablation only)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.near_start_p <= 1.0:
+            raise ValueError(f"DemoConfig.near_start_p must be in [0, 1], got {self.near_start_p}")
 
 
 @dataclass
@@ -190,7 +197,10 @@ def record_demos(
     episode (the task's check when each episode ends)."""
     rest = rest_joints()
     expert_ok: list[bool] = []
-    state: dict[str, Any] = {}
+    state: dict[str, Any] = {"near": 0}
+    task = world.task
+    if not isinstance(task, BlockSlide):
+        raise TypeError(f"record_demos needs a BlockSlide world, got {type(task).__name__}")
     session_cfg = SessionConfig(
         root=root,
         task="block_slide: push the block into the green disc",
@@ -201,12 +211,13 @@ def record_demos(
         calibration=tele.calibration().to_dict(),
     )
     with _progress(con) as bar:
-        task = bar.add_task("demonstrations", total=cfg.n_demos, info="")
+        bar_task = bar.add_task("demonstrations", total=cfg.n_demos, info="")
 
         def show(s: SessionStatus) -> None:
             if s.event == "started":
                 rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + s.episode_index)
                 world.reset(rng, joints_mm=rest)
+                state["near"] += float(np.hypot(*(task.start_mm - task.goal_mm))) <= task.near_start_mm[1]
                 expert = BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=cfg.expert_modes), rest)
                 state["expert"] = expert
                 rig.operator.play(expert.pose)
@@ -216,13 +227,17 @@ def record_demos(
                     del state["expert"]
                 rig.operator.play(lambda _t: [float(v) for v in rest])
             ok = sum(expert_ok)
-            info = f"expert ok {ok}/{len(expert_ok)}  {s.phase}"
-            bar.update(task, completed=s.saved, info=info, description=f"episode {s.episode_index}")
+            info = f"expert ok {ok}/{len(expert_ok)}, near starts {state['near']}  {s.phase}"
+            bar.update(bar_task, completed=s.saved, info=info, description=f"episode {s.episode_index}")
             if s.event == "warning":
                 bar.console.print(f"      [yellow]{s.message}")
 
-        result = RecordingSession(session_cfg, deltahand=hand, telehand=tele, cameras=[cam], on_status=show).run()
-        bar.update(task, completed=len(result.saved))
+        task.near_start_p = cfg.near_start_p
+        try:
+            result = RecordingSession(session_cfg, deltahand=hand, telehand=tele, cameras=[cam], on_status=show).run()
+        finally:
+            task.near_start_p = 0.0  # evaluation resets are the task's own
+        bar.update(bar_task, completed=len(result.saved))
     return result, expert_ok
 
 
@@ -671,6 +686,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eval", type=int, default=d.n_eval)
     ap.add_argument("--episode-time", type=float, default=d.episode_time_s)
     ap.add_argument("--eval-time", type=float, default=d.eval_time_s)
+    ap.add_argument("--near-start-p", type=float, default=d.near_start_p, help="share of demos begun near the goal")
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--out", type=Path, default=REPO_ROOT / "build" / "world_demo")
     ap.add_argument("--checkpoint", type=Path, help="only evaluate this trained checkpoint (stage 4 and figures)")
@@ -681,6 +697,7 @@ def main(argv: list[str] | None = None) -> int:
         n_eval=a.eval,
         episode_time_s=a.episode_time,
         eval_time_s=a.eval_time,
+        near_start_p=a.near_start_p,
         seed=a.seed,
     )
     con = Console(highlight=False, width=None if sys.stdout.isatty() else 120)

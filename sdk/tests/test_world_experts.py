@@ -4,9 +4,10 @@ joints rate-limited like the DeltaHand's actuators, success by the task's own ch
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import BlockSlideExpert, rest_joints, run_expert_in_world
+from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints, run_expert_in_world
 
 N_RESETS = 20
 # Measured (fixed goal, the default layout): 40/40 of seeds 0-39 with 6 s episodes (board limits
@@ -84,3 +85,63 @@ def test_the_push_slows_down_over_its_last_millimetres() -> None:
     assert far and near
     assert max(far) > 0.9 * e.push_speed > 2.0 * e.c.final_speed_mm_s
     assert float(np.median(near)) <= e.c.final_speed_mm_s * 1.4
+
+
+def test_an_early_stop_is_finished_by_a_retry() -> None:
+    """With `early_stop_p` 1 the first push ends 4.5-8 mm short and the hand goes home; at rest the
+    expert sees the block short of the goal, plans again and finishes: demonstrations of the
+    correction a policy that stopped short needs."""
+    w = World(BlockSlide())
+    cfg = BlockSlideExpertConfig(early_stop_p=1.0)
+    rest = rest_joints(cfg)
+    dt, wins = 0.02, 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        w.reset(rng, joints_mm=rest)
+        e = BlockSlideExpert(w, rng, cfg, rest)
+        assert e.early_stop is not None and 4.5 <= e.early_stop <= 8.0
+        joints, phases, at_rest = rest.copy(), [e.phase], None
+        for k in range(int(8.0 / dt)):
+            joints += np.clip(e.joints(k * dt) - joints, -28.0 * dt, 28.0 * dt)
+            w.set_joints(joints)
+            w.step(dt)
+            if phases[-1] == "home" and e.phase == "approach":
+                at_rest = float(np.linalg.norm(e.goal - e._block()[0]))
+            if e.phase != phases[-1]:
+                phases.append(e.phase)
+        assert e.retries == 1 and at_rest is not None, phases
+        assert e.c.retry_mm < at_rest <= e.early_stop + 0.5  # it went home short of the goal, then came back
+        assert phases.index("home") < len(phases) - 1 - phases[::-1].index("push")
+        wins += w.success()
+    assert wins >= 5
+
+
+def test_no_early_stop_by_default() -> None:
+    w = World(BlockSlide())
+    ok, e = run_expert_in_world(w, np.random.default_rng(5), duration_s=7.0)
+    assert ok and e.early_stop is None and e.retries == 0
+
+
+def test_near_starts_begin_short_of_the_goal_and_the_expert_finishes_them() -> None:
+    """`near_start_p` 1: every reset puts the block 4.5-8 mm short of the goal, on the line from where
+    it would have started, and the expert pushes it home from the rest pose."""
+    task = BlockSlide(near_start_p=1.0)
+    w, wins = World(task), 0
+    for seed in range(5):
+        ok, _e = run_expert_in_world(w, np.random.default_rng(seed), duration_s=6.0)
+        d = float(np.hypot(*(task.start_mm - task.goal_mm)))
+        assert 4.5 <= d <= 8.0, d
+        wins += ok
+    assert wins >= 4
+
+
+def test_near_start_is_off_by_default_and_leaves_the_resets_as_they_were() -> None:
+    a, b = World(BlockSlide()), World(BlockSlide(near_start_p=0.0))
+    for seed in range(3):
+        a.reset(np.random.default_rng(seed))
+        b.reset(np.random.default_rng(seed))
+        assert np.array_equal(a.task.start_mm, b.task.start_mm)  # type: ignore[union-attr]
+        assert float(np.hypot(*(a.task.start_mm - a.task.goal_mm))) > 8.0  # type: ignore[union-attr]
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="near_start_p"):
+            BlockSlide(near_start_p=bad)

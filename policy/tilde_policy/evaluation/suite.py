@@ -108,7 +108,7 @@ def demos(cfg: SuiteConfig, n: int, seed: int = 0, log: Callable[[str], None] = 
     if not path.exists():
         t = time.perf_counter()
         direct = replace(cfg.direct, episode_time_s=spec.episode_time_s)
-        d = record_direct(World(spec.task(None)), spec.expert(), n, seed * 1000, path, spec.rest(), direct)
+        d = record_direct(World(spec.demonstration_task()), spec.expert(), n, seed * 1000, path, spec.rest(), direct)
         log(f"  demos: {d.kept}/{n} kept (expert success), {d.steps} steps, {time.perf_counter() - t:.0f} s -> {path}")
     return path
 

@@ -11,6 +11,7 @@ import numpy as np
 import numpy.typing as npt
 
 from tilde_policy.evaluation.direct import ExpertFactory
+from tilde_policy.world_demo import DemoConfig
 from tilde_sdk.sim.world import BlockSlide, CapTwist, ObjectSpec, Task, World
 from tilde_sdk.sim.world.cap_expert import CapTwistExpert, CapTwistExpertConfig, cap_rest_joints
 from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
@@ -30,6 +31,10 @@ class TaskSpec:
     eval_time_s: float
     error_key: str  # the task's info() figure the tables report (absolute value, mean over episodes)
     error_label: str  # its column heading
+    demo_task: Callable[[], Task] | None = None  # the task the demonstrations are recorded in (None: task(None))
+
+    def demonstration_task(self) -> Task:
+        return self.demo_task() if self.demo_task is not None else self.task(None)
 
     def error(self, info: dict[str, float]) -> float:
         return abs(float(info[self.error_key]))
@@ -73,6 +78,8 @@ TASK_SPECS: dict[str, TaskSpec] = {
         eval_time_s=6.0,
         error_key="distance_mm",
         error_label="mean distance to goal (mm)",
+        # As the main job records them: a share start with the block a few mm short (docs/world.md).
+        demo_task=lambda: BlockSlide(near_start_p=DemoConfig().near_start_p),
     ),
     "cap_twist": TaskSpec(
         "cap_twist",

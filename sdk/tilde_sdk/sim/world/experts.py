@@ -30,6 +30,11 @@ is the hard part: no fingertip can pass over the 20 mm block, and no single fing
    `replans`) the pushers back off along the line and the next segment lines up.
 5. retreat: once the block's centre is within `stop_mm` of the goal, the pushers back off; then the
    hand goes back to the rest pose (`home_after`) and holds.
+6. retry: back at rest with the block still more than `retry_mm` from the goal, it plans again from
+   the block's state and pushes again (at most `max_retries` times). With `early_stop_p` the first
+   push of an episode ends early, `early_stop_mm` from the goal, on purpose: demonstrations then show
+   how to finish from where a policy that stopped short goes home and waits (a scripted correction,
+   in the spirit of DART and DAgger).
 
 Noise (drawn per episode from the rng): push height, speeds, depth, gap, pair spacing, stop distance,
 start delay, a slow lateral wobble while pushing, the configuration and the way round. Fingertip paths
@@ -82,6 +87,10 @@ class BlockSlideExpertConfig:
     retreat_mm: float = 8.0
     retreat_z_mm: float = -46.0
     home_after: bool = True  # after the retreat, go back to the rest pose (else hold where it ended)
+    retry_mm: float = 2.5  # back at rest, the block further than this from the goal: push again
+    max_retries: int = 2
+    early_stop_p: float = 0.0  # the chance, per episode, that the first push stops early...
+    early_stop_mm: tuple[float, float] = (4.5, 8.0)  # ...this far from the goal (then the retry finishes)
     align_tol_mm: float = 1.0  # the pushers are "lined up" within this of their approach point
     realign_mm: float = 2.0  # pushing, the block drifted this far off the line: line up again
     # The rest pose the episodes start from: each tip this far outward from its home, at this height,
@@ -149,6 +158,11 @@ class BlockSlideExpert(TipPathExpert):
         self.wobble_phase = float(rng.uniform(0.0, 2.0 * math.pi))
         self.swing = float(rng.choice([-1.0, 1.0]))  # the approach passes left or right of the straight line
         self.goal: F64 = task.goal_mm.copy()
+        # Drawn only when enabled, so the other draws (and every seeded episode) stay as they were.
+        self.early_stop: float | None = None
+        if c.early_stop_p > 0.0 and rng.random() < c.early_stop_p:
+            self.early_stop = u(c.early_stop_mm)
+        self.retries = 0
         start = rest_joints(c, self.kin) if start_joints_mm is None else np.asarray(start_joints_mm, dtype=np.float64)
         self._cmd: F64 = self.kin.fk(start)  # the commanded fingertips (4, 3), rate-limited
         self._rest_tips: F64 = self.kin.fk(rest_joints(c, self.kin))
@@ -372,13 +386,19 @@ class BlockSlideExpert(TipPathExpert):
     def _progress(self, centre: F64) -> float:
         return float((centre - self.start) @ self.d0) / max(self.dist0, 1e-9)
 
+    @property
+    def stop_now(self) -> float:
+        """Where the current push ends (block centre to goal, mm): early on an early-stop episode's
+        first push, else the episode's stop distance."""
+        return self.early_stop if self.early_stop is not None and self.retries == 0 else self.stop
+
     def _push_speed_at(self, dist: float) -> float:
         """The push's speed with the block `dist` mm from the goal: slowing linearly to the final speed
         over the last `slow_within_mm` before the stop distance."""
         c = self.c
         if c.slow_within_mm <= 0.0:
             return self.push_speed
-        f = min(1.0, max(0.0, (dist - self.stop) / c.slow_within_mm))
+        f = min(1.0, max(0.0, (dist - self.stop_now) / c.slow_within_mm))
         final = min(c.final_speed_mm_s, self.push_speed)
         return final + (self.push_speed - final) * f
 
@@ -410,7 +430,7 @@ class BlockSlideExpert(TipPathExpert):
             return tips, self.approach_speed
         if self.phase == "push":
             ahead = float(to_goal @ dp)
-            if dist <= self.stop or ahead <= 0.0:
+            if dist <= self.stop_now or ahead <= 0.0:
                 self.phase, self._retreat_from = "retreat", self._cmd[idx].copy()
             elif hand_over < 1.0 and self._progress(centre) >= hand_over:
                 self.phase = "handover"
@@ -466,9 +486,22 @@ class BlockSlideExpert(TipPathExpert):
             # Back to the rest pose, where the episode began: "done" then looks nothing like a push in
             # progress, so a policy tells the two apart by the hand's pose, not by a few mm of block.
             if float(np.max(np.linalg.norm(self._cmd - self._rest_tips, axis=-1))) < 0.2 or self._stalled_s > STALL_S:
-                self.phase = "hold"
+                self._stalled_s = 0.0
+                if dist > self.c.retry_mm and self.retries < self.c.max_retries:
+                    self._retry(centre, dist, d)
+                else:
+                    self.phase = "hold"
             return self._rest_tips.copy(), self.approach_speed
         return self._cmd.copy(), 0.0
+
+    def _retry(self, centre: F64, dist: float, d: F64) -> None:
+        """A new plan from the block's state at rest, pushed with the episode's stop distance."""
+        self.retries += 1
+        self.start, self.dist0, self.d0 = centre, dist, d.copy()
+        self.park = self._park_tips()
+        self.plan = self._plan(self._rng)
+        self.segment, self._seg_realigns = 0, 0
+        self.phase = "approach"
 
 
 def run_expert_in_world(

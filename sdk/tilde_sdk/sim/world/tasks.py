@@ -147,6 +147,9 @@ class BlockSlide(Task):
     rests near the hand centre (within `start_radius_mm`, yaw `yaw_range_deg` about faces-toward-the-
     fingers), the goal `goal_distance_mm` away in a uniformly random direction, at most
     `goal_max_radius_mm` from the centre.
+    With `near_start_p` (fixed goal only) a reset instead puts the block, that often, `near_start_mm`
+    short of the goal on its line from the drawn start: demonstrations that begin where a policy that
+    stopped short ends, the hand at rest and the block a few mm out (the expert pushes again from there).
     Success: the block's centre within `tolerance_mm` of the goal in XY, still upright (tilt within
     `tilt_tolerance_deg`) and on the table (not lifted more than `lift_tolerance_mm`).
     """
@@ -175,8 +178,15 @@ class BlockSlide(Task):
         tolerance_mm: float = 4.0,
         tilt_tolerance_deg: float = 15.0,
         lift_tolerance_mm: float = 3.0,
+        near_start_p: float = 0.0,
+        near_start_mm: tuple[float, float] = (4.5, 8.0),
     ) -> None:
         super().__init__(obj)
+        if not 0.0 <= near_start_p <= 1.0:
+            raise ValueError(f"near_start_p must be in [0, 1], got {near_start_p}")
+        if not 0.0 < near_start_mm[0] <= near_start_mm[1]:
+            raise ValueError(f"near_start_mm must be 0 < low <= high, got {near_start_mm}")
+        self.near_start_p, self.near_start_mm = near_start_p, near_start_mm
         self.goal_xy_mm = goal_xy_mm
         self.start_x_mm, self.start_y_mm = start_x_mm, start_y_mm
         self.start_radius_mm = start_radius_mm
@@ -222,6 +232,9 @@ class BlockSlide(Task):
                 - math.pi / 2.0
                 + math.radians(rng.uniform(-self.yaw_range_deg, self.yaw_range_deg))
             )
+            # Drawn only when enabled, so every seeded reset stays as it was by default.
+            if self.near_start_p > 0.0 and rng.random() < self.near_start_p:
+                self.start_mm = goal - rng.uniform(*self.near_start_mm) * to / max(float(np.hypot(*to)), 1e-9)
         else:
             goal, yaw = self._random_goal(rng)
         self.goal_mm = goal
