@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import signal
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
 
 from .common import Subparsers, Ui, add_command
 
@@ -24,10 +29,30 @@ def register(sub: Subparsers) -> None:
     p.add_argument("--seed", type=int, default=None, help="the virtual DeltaHand's noise seed")
 
 
+@contextmanager
+def _stop_on_signals() -> Iterator[threading.Event]:
+    """Ctrl-C (and SIGTERM) set an event instead of raising KeyboardInterrupt: raised at an arbitrary
+    bytecode, it can land inside Popen.poll() between taking and freeing its waitpid lock, and the
+    simulators' shutdown then blocks for ever in wait(). A second Ctrl-C still interrupts."""
+    stop = threading.Event()
+
+    def handler(_sig: int, _frame: FrameType | None) -> None:
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
 def _sim(args: argparse.Namespace, ui: Ui) -> int:
     from ..sim.rig import VirtualRig, sine_pose
 
-    with VirtualRig(wired=not args.unwired, seed=args.seed) as rig:
+    with _stop_on_signals() as stop, VirtualRig(wired=not args.unwired, seed=args.seed) as rig:
         ui.line(f"TELEHAND {rig.telehand_port}")
         ui.line(f"DELTAHAND {rig.deltahand_port}")
         if args.unwired:
@@ -37,14 +62,13 @@ def _sim(args: argparse.Namespace, ui: Ui) -> int:
             rig.operator.play(sine_pose(amplitude_mm=args.amplitude))
         ui.note(f"virtual rig running (logs in {rig.workdir}); e.g. `tilde monitor {rig.deltahand_port}`; Ctrl-C stops")
         end = None if args.seconds is None else time.monotonic() + args.seconds
-        try:
-            while end is None or time.monotonic() < end:
-                time.sleep(0.1)
-                if not (rig.telehand_sim.alive and rig.deltahand_sim.alive) or rig.operator.error:
-                    ui.error(
-                        f"the virtual rig stopped: {rig.operator.error or 'a simulator exited'}; logs in {rig.workdir}"
-                    )
-                    return 1
-        except KeyboardInterrupt:
-            ui.note("stopping the virtual rig")
+        while end is None or time.monotonic() < end:
+            if stop.wait(0.1):
+                ui.note("stopping the virtual rig")
+                break
+            if not (rig.telehand_sim.alive and rig.deltahand_sim.alive) or rig.operator.error:
+                ui.error(
+                    f"the virtual rig stopped: {rig.operator.error or 'a simulator exited'}; logs in {rig.workdir}"
+                )
+                return 1
     return 0
