@@ -151,6 +151,7 @@ def test_sim_prints_ports_that_answer_and_stops_on_ctrl_c(tmp_path: Path) -> Non
     registry = tmp_path / "registry"  # its own: only the simulators `tilde sim` starts
     env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}  # the port lines flush themselves
     env["TILDE_REGISTRY_DIR"] = str(registry)
+    env["PYTHONFAULTHANDLER"] = "1"
     proc = subprocess.Popen(
         [sys.executable, "-m", "tilde_sdk.cli", "sim"],
         stdout=subprocess.PIPE,
@@ -177,7 +178,13 @@ def test_sim_prints_ports_that_answer_and_stops_on_ctrl_c(tmp_path: Path) -> Non
             time.sleep(1.0)
             assert tele.wait_for(m.Sliders).joint_um != first  # the scripted operator moves the sliders
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        try:
+            code = proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)  # PYTHONFAULTHANDLER: every thread's stack to stderr
+            _, err = proc.communicate(timeout=20)
+            pytest.fail(f"tilde sim did not stop within 20 s of Ctrl-C; its stacks:\n{err.decode()[-6000:]}")
+        assert code == 0
     finally:
         if proc.poll() is None:
             proc.kill()
