@@ -217,7 +217,7 @@ def record_demos(
             if s.event == "started":
                 rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + s.episode_index)
                 world.reset(rng, joints_mm=rest)
-                state["near"] += float(np.hypot(*(task.start_mm - task.goal_mm))) <= task.near_start_mm[1]
+                state["near"] += task.near_start
                 expert = BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=cfg.expert_modes), rest)
                 state["expert"] = expert
                 rig.operator.play(expert.pose)

@@ -168,9 +168,7 @@ class BlockSlideExpert(TipPathExpert):
         self._rest_tips: F64 = self.kin.fk(rest_joints(c, self.kin))
         self._joints: F64 = start.reshape(3 * N_FINGERS).copy()
         self.park: F64 = self._park_tips()
-        self.start, _ = self._block()
-        self.dist0 = float(np.linalg.norm(self.goal - self.start))
-        self.d0: F64 = (self.goal - self.start) / max(self.dist0, 1e-9)
+        self._aim_from(self._block()[0])
         self._d_push: F64 = self.d0.copy()
         self._retreat_from: F64 = np.zeros((0, 3))
         self._rng = rng
@@ -383,6 +381,12 @@ class BlockSlideExpert(TipPathExpert):
         """The plan's modes joined by '>', e.g. 'single-2>pair-1-3' (a hand-over)."""
         return ">".join(m.name for m, _ in self.plan)
 
+    def _aim_from(self, centre: F64) -> None:
+        """The push's origin, length and direction from the block's centre (start, replan, retry)."""
+        self.start = centre
+        self.dist0 = float(np.linalg.norm(self.goal - centre))
+        self.d0: F64 = (self.goal - centre) / max(self.dist0, 1e-9)
+
     def _progress(self, centre: F64) -> float:
         return float((centre - self.start) @ self.d0) / max(self.dist0, 1e-9)
 
@@ -464,8 +468,7 @@ class BlockSlideExpert(TipPathExpert):
                 if self._replan or self.segment + 1 >= len(self.plan):
                     self._replan = False
                     self.replans += 1
-                    self.start, self.dist0 = centre, dist
-                    self.d0 = d.copy()
+                    self._aim_from(centre)
                     self.plan = self.plan[: self.segment + 1] + self._plan(self._rng, exclude=mode)
                 self.segment += 1
                 self._seg_realigns = 0
@@ -488,16 +491,16 @@ class BlockSlideExpert(TipPathExpert):
             if float(np.max(np.linalg.norm(self._cmd - self._rest_tips, axis=-1))) < 0.2 or self._stalled_s > STALL_S:
                 self._stalled_s = 0.0
                 if dist > self.c.retry_mm and self.retries < self.c.max_retries:
-                    self._retry(centre, dist, d)
+                    self._retry(centre)
                 else:
                     self.phase = "hold"
             return self._rest_tips.copy(), self.approach_speed
         return self._cmd.copy(), 0.0
 
-    def _retry(self, centre: F64, dist: float, d: F64) -> None:
+    def _retry(self, centre: F64) -> None:
         """A new plan from the block's state at rest, pushed with the episode's stop distance."""
         self.retries += 1
-        self.start, self.dist0, self.d0 = centre, dist, d.copy()
+        self._aim_from(centre)
         self.park = self._park_tips()
         self.plan = self._plan(self._rng)
         self.segment, self._seg_realigns = 0, 0

@@ -198,6 +198,7 @@ class BlockSlide(Task):
         self.lift_tolerance_mm = lift_tolerance_mm
         self.goal_mm: F64 = np.zeros(2)
         self.start_mm: F64 = np.zeros(2)
+        self.near_start = False  # the last reset was a near start
 
     def assets_xml(self) -> str:
         return self.obj.asset_xml("block")
@@ -233,10 +234,12 @@ class BlockSlide(Task):
                 + math.radians(rng.uniform(-self.yaw_range_deg, self.yaw_range_deg))
             )
             # Drawn only when enabled, so every seeded reset stays as it was by default.
-            if self.near_start_p > 0.0 and rng.random() < self.near_start_p:
+            self.near_start = self.near_start_p > 0.0 and rng.random() < self.near_start_p
+            if self.near_start:
                 self.start_mm = goal - rng.uniform(*self.near_start_mm) * to / max(float(np.hypot(*to)), 1e-9)
         else:
             goal, yaw = self._random_goal(rng)
+            self.near_start = False
         self.goal_mm = goal
         q = self.data.qpos
         q[self._qpos : self._qpos + 3] = (*(self.start_mm * MM), 0.5 * self.obj.height_mm * MM)
