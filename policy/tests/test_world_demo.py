@@ -11,7 +11,7 @@ import av
 import numpy as np
 import pytest
 
-from tilde_policy.world_demo import DemoConfig, evaluate_checkpoint, run_demo
+from tilde_policy.world_demo import DemoConfig, evaluate_checkpoint, policy_configs, run_demo
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.recorder import load_episode
 
@@ -61,3 +61,13 @@ def test_demo_config_rejects_a_near_start_share_outside_0_1() -> None:
     for bad in (-0.2, 1.2):
         with pytest.raises(ValueError, match="near_start_p must be in"):
             DemoConfig(near_start_p=bad)
+
+
+def test_chunks_execute_longer_than_the_training_windows_need() -> None:
+    """The policy executes n_action_steps of each chunk, while the training windows keep the
+    shorter window_action_steps of real actions (longer ones add windows padded with the hand at
+    rest, which taught the policy to stop)."""
+    cfg = DemoConfig()
+    policy, data = policy_configs(Path("unused.zarr"), cfg)
+    assert (policy.n_action_steps, data.n_action_steps) == (cfg.n_action_steps, cfg.window_action_steps)
+    assert cfg.window_action_steps < cfg.n_action_steps <= cfg.horizon - cfg.n_obs_steps + 1

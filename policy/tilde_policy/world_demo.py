@@ -71,7 +71,7 @@ class DemoConfig:
     train_steps: int = 3000
     n_eval: int = 20
     episode_time_s: float = 6.0  # the expert is done in 2-4 s (6 s at worst, world only)
-    reset_time_s: float = 1.0
+    reset_time_s: float = 0.5  # the hand is home by then (the expert ends there); the next scene is set up in it
     eval_time_s: float = 7.0
     image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1 mm per px at the block top
     batch_size: int = 64
@@ -87,7 +87,14 @@ class DemoConfig:
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
     horizon: int = 16
     n_obs_steps: int = 2
-    n_action_steps: int = 8
+    # 1.2 s executed per chunk: every new chunk is a fresh draw between pushing on and going home, and
+    # fewer draws stop short less often (one checkpoint, 40 board-less resets: 4 steps 18/40, 8 steps
+    # 27/40, 12 steps 34/40, 15 steps 34/40; through the rig 8 steps 70 %, 12 steps 90 %; docs/world.md).
+    n_action_steps: int = 12
+    # Training windows hold at least this many real actions after the observations (DataConfig's
+    # n_action_steps): 12 adds windows padded with the hand at rest, which taught stopping (the same
+    # dataset: 25/40 board-less, 70 % on the rig, against 33/40 and 90 % with 8).
+    window_action_steps: int = 8
     downsample: int = 2
     encoder_width: int = 8
     num_keypoints: int = 16
@@ -210,15 +217,28 @@ def record_demos(
         rig={"rig": "virtual", "teleop": "direct twin", "world": "mujoco block_slide", "expert": "BlockSlideExpert"},
         calibration=tele.calibration().to_dict(),
     )
+
+    def prepare(index: int) -> None:
+        """Episode `index`'s scene and expert, set up before its recording starts, with the hand back
+        at rest: the expert's plan takes 0.2-0.4 s, which, recorded, would begin the demonstration
+        with that much more idle hand than the board-less ones have."""
+        _wait_until(lambda: _at(hand, rest, 0.3), 2.0)
+        rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + index)
+        world.reset(rng, joints_mm=rest)
+        expert = BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=cfg.expert_modes), rest)
+        state["next"] = (index, expert, task.near_start)
+
     with _progress(con) as bar:
         bar_task = bar.add_task("demonstrations", total=cfg.n_demos, info="")
 
         def show(s: SessionStatus) -> None:
             if s.event == "started":
-                rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + s.episode_index)
-                world.reset(rng, joints_mm=rest)
-                state["near"] += task.near_start
-                expert = BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=cfg.expert_modes), rest)
+                if "preparing" in state:
+                    state.pop("preparing").join()
+                if state.get("next", (None,))[0] != s.episode_index:  # a discarded episode's redo
+                    prepare(s.episode_index)
+                _, expert, near = state.pop("next")
+                state["near"] += near
                 state["expert"] = expert
                 rig.operator.play(expert.pose)
             elif s.event == "saved" or (s.event == "reset" and "expert" in state):
@@ -226,6 +246,9 @@ def record_demos(
                     expert_ok.append(world.success())
                     del state["expert"]
                 rig.operator.play(lambda _t: [float(v) for v in rest])
+                if s.event == "saved" and s.saved < cfg.n_demos:  # in the reset phase, off the session's thread
+                    th = state["preparing"] = threading.Thread(target=prepare, args=(s.episode_index + 1,), daemon=True)
+                    th.start()
             ok = sum(expert_ok)
             info = f"expert ok {ok}/{len(expert_ok)}, near starts {state['near']}  {s.phase}"
             bar.update(bar_task, completed=s.saved, info=info, description=f"episode {s.episode_index}")
@@ -234,6 +257,7 @@ def record_demos(
 
         task.near_start_p = cfg.near_start_p
         try:
+            prepare(0)
             result = RecordingSession(session_cfg, deltahand=hand, telehand=tele, cameras=[cam], on_status=show).run()
         finally:
             task.near_start_p = 0.0  # evaluation resets are the task's own
@@ -252,6 +276,15 @@ def _successful(recorded: list[Path], ok: list[bool], out: Path, keep_failed: bo
         if good:
             (root / path.name).symlink_to(path.resolve(), target_is_directory=True)
     return root
+
+
+def _wait_until(ok: Callable[[], bool], timeout_s: float) -> bool:
+    t_end = time.monotonic() + timeout_s
+    while not ok():
+        if time.monotonic() >= t_end:
+            return False
+        time.sleep(0.02)
+    return True
 
 
 def _measured(hand: DeltaHand, default: F64) -> F64:
@@ -295,7 +328,7 @@ def policy_configs(
         cameras=cameras,
         n_obs_steps=cfg.n_obs_steps,
         horizon=cfg.horizon,
-        n_action_steps=cfg.n_action_steps,
+        n_action_steps=cfg.window_action_steps,
         downsample=cfg.downsample,
         val_fraction=0.0,
         image_size=cfg.image_size,
@@ -350,15 +383,14 @@ def _warm_up(lp: LoadedPolicy) -> None:
         lp.policy.predict_action(obs)
 
 
+def _at(hand: DeltaHand, joints: F64, tol_mm: float) -> bool:
+    return float(np.max(np.abs(_measured(hand, joints + 100.0) - joints))) <= tol_mm
+
+
 def move_to_rest(hand: DeltaHand, rest: F64, timeout_s: float = 3.0, tol_mm: float = 0.3) -> None:
     """POSITION-mode targets to the rest pose; returns once the measured joints are there."""
     hand.set_targets(rest)
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        got = _measured(hand, rest + 100.0)
-        if float(np.max(np.abs(got - rest))) <= tol_mm:
-            return
-        time.sleep(0.02)
+    _wait_until(lambda: _at(hand, rest, tol_mm), timeout_s)
 
 
 @contextmanager

@@ -4,10 +4,18 @@ joints rate-limited like the DeltaHand's actuators, success by the task's own ch
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints, run_expert_in_world
+from tilde_sdk.sim.world.experts import (
+    MAX_CALL_DT_S,
+    BlockSlideExpert,
+    BlockSlideExpertConfig,
+    rest_joints,
+    run_expert_in_world,
+)
+from tilde_sdk.sim.world.tip_control import DECIDE_S
 
 N_RESETS = 20
 # Measured (fixed goal, the default layout): 40/40 of seeds 0-39 with 6 s episodes (board limits
@@ -58,6 +66,53 @@ def test_expert_ends_back_at_the_rest_pose() -> None:
     assert ok and expert.done
     assert np.abs(expert.joints(7.0) - rest_joints()).max() < 0.3
     assert w.success()  # going home did not disturb the block
+
+
+def _commands(calls_per_step: int, seed: int = 5) -> tuple[npt.NDArray[np.float64], int]:
+    """The expert's command at each 40 Hz world step when asked `calls_per_step` times per step
+    (evenly spaced), and its realigns."""
+    w = World(BlockSlide())
+    rest = rest_joints()
+    rng = np.random.default_rng(seed)
+    w.reset(rng, joints_mm=rest)
+    e = BlockSlideExpert(w, rng, start_joints_mm=rest)
+    dt, joints, out = DECIDE_S, rest.copy(), []
+    for k in range(int(5.0 / dt)):
+        for c in range(calls_per_step):
+            want = e.joints(k * dt + c * dt / calls_per_step)
+        joints += np.clip(want - joints, -28.0 * dt, 28.0 * dt)
+        w.set_joints(joints)
+        w.step(dt)
+        out.append(want)
+    return np.array(out), e.realigns
+
+
+def test_the_expert_decides_at_its_own_rate_whatever_the_callers() -> None:
+    """Asked five times per world step (the rig's scripted operator calls at ~200 Hz, its world steps
+    at 50 Hz) the expert commands exactly what it commands asked once per step. Deciding at every
+    call, it re-decided on a block that had not moved since and realigned and replanned about twice
+    as often, so the rig's demonstrations pushed unlike the board-less ones."""
+    once, realigns_once = _commands(1)
+    often, realigns_often = _commands(5)
+    np.testing.assert_array_equal(once, often)
+    assert realigns_once == realigns_often
+    assert np.abs(once - rest_joints()).max() > 5.0  # it pushed
+
+
+def test_a_late_caller_falls_behind_rather_than_jumps() -> None:
+    """A call 0.5 s after the last (a starved thread) moves the command by at most MAX_CALL_DT_S of
+    travel, not 0.5 s of it."""
+    w = World(BlockSlide())
+    rest = rest_joints()
+    rng = np.random.default_rng(2)
+    w.reset(rng, joints_mm=rest)
+    e = BlockSlideExpert(w, rng, start_joints_mm=rest)
+    e.joints(0.0)
+    before = e.joints(e.delay + 0.1)  # approaching
+    after = e.joints(e.delay + 0.6)
+    bound = max(e.approach_speed, e.push_speed) * (MAX_CALL_DT_S + 1e-9)
+    tips = np.linalg.norm(e.kin.fk(after) - e.kin.fk(before), axis=-1)
+    assert 0.0 < tips.max() <= bound + 1e-6
 
 
 def test_the_push_slows_down_over_its_last_millimetres() -> None:

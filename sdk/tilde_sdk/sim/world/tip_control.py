@@ -4,6 +4,7 @@ one episode in the world without boards."""
 
 from __future__ import annotations
 
+import math
 import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -21,6 +22,11 @@ F64 = npt.NDArray[np.float64]
 # The most time one call may move for. A caller starved for 0.1-0.2 s (a loaded host's GIL) would
 # otherwise jump the sliders several mm at once: a hand does not teleport, it falls behind.
 MAX_CALL_DT_S = 0.05
+# Experts decide at this fixed period whatever their caller's rate (the board-less recordings' 40 Hz).
+# Asked at the scripted operator's ~200 Hz against a world that steps at 50 Hz, the phase machine
+# re-decided on block states that had not moved since its last call and realigned and replanned about
+# twice as often (docs/world.md), so the rig's demonstrations pushed differently from the suite's.
+DECIDE_S = 0.025
 
 
 TaskT = TypeVar("TaskT")
@@ -41,7 +47,8 @@ class TipPathExpert(ABC):
     _cmd: F64  # the commanded fingertips (4, 3), rate-limited
     _joints: F64  # their joints (12,)
     _stalled_s: float
-    _t_last: float | None
+    _t0: float | None  # the first call's time: decisions fall at _t0 + k * DECIDE_S
+    _ticks: int  # decisions taken after the first
     _lock: threading.Lock
 
     def _bind(self, world: World, task_type: type[TaskT]) -> TaskT:
@@ -54,7 +61,7 @@ class TipPathExpert(ABC):
         self.limits = DEFAULT_LIMITS_MM
         self.tip_r = world.config.tip.radius_mm
         self._stalled_s = 0.0
-        self._t_last = None
+        self._t0, self._ticks = None, 0
         self._lock = threading.Lock()
         return task
 
@@ -66,23 +73,35 @@ class TipPathExpert(ABC):
         raise NotImplementedError(f"{type(self).__name__} needs _ik, or a _move_to of its own")
 
     def joints(self, t: float) -> F64:
-        """The 12 joint travels (mm) to command at `t` s since the episode started."""
+        """The 12 joint travels (mm) to command at `t` s since the episode started: the latest
+        decision's (one every DECIDE_S; a caller late by more than MAX_CALL_DT_S skips the decisions
+        it missed, so the hand falls behind rather than jumps)."""
         with self._lock:
-            dt = 0.0 if self._t_last is None else min(MAX_CALL_DT_S, max(0.0, t - self._t_last))
-            self._t_last = t
-            desired, speed = self._desired(t, dt)
-            step = desired - self._cmd
-            dist = np.linalg.norm(step, axis=-1, keepdims=True)
-            scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
-            before = self._cmd
-            self._move_to(self._cmd + step * scale)
-            # Stalled: the target is still away but reach lets the tips move no further.
-            moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
-            if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
-                self._stalled_s += dt
-            elif dt > 0.0:
-                self._stalled_s = 0.0
+            if self._t0 is None:
+                self._t0 = t
+                self._decide(t, 0.0)
+                return self._joints.copy()
+            due = math.floor((t - self._t0) / DECIDE_S + 1e-6)
+            self._ticks = max(self._ticks, due - round(MAX_CALL_DT_S / DECIDE_S))
+            while self._ticks < due:
+                self._ticks += 1
+                self._decide(self._t0 + self._ticks * DECIDE_S, DECIDE_S)
             return self._joints.copy()
+
+    def _decide(self, t: float, dt: float) -> None:
+        """One decision: the phase machine's target, approached for `dt` at its speed; stall check."""
+        desired, speed = self._desired(t, dt)
+        step = desired - self._cmd
+        dist = np.linalg.norm(step, axis=-1, keepdims=True)
+        scale = np.minimum(1.0, speed * dt / np.maximum(dist, 1e-9))
+        before = self._cmd
+        self._move_to(self._cmd + step * scale)
+        # Stalled: the target is still away but reach lets the tips move no further.
+        moved = float(np.max(np.linalg.norm(self._cmd - before, axis=-1)))
+        if dt > 0.0 and float(np.max(dist)) > 0.5 and moved < 0.02 * speed * dt:
+            self._stalled_s += dt
+        elif dt > 0.0:
+            self._stalled_s = 0.0
 
     def pose(self, t: float) -> list[float]:
         """`joints(t)` as a list: a `ScriptedOperator` pose."""
@@ -128,4 +147,4 @@ def run_in_world(
     return world.success(), expert
 
 
-__all__ = ["MAX_CALL_DT_S", "TipPathExpert", "run_in_world"]
+__all__ = ["DECIDE_S", "MAX_CALL_DT_S", "TipPathExpert", "run_in_world"]
