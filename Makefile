@@ -17,7 +17,7 @@ JOBS ?= $(shell nproc)
 B ?= all
 BENCH_GROUPS := protocol telehand deltahand sdk policy world
 
-.PHONY: setup generate golden check-generated lint native avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
+.PHONY: setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
         $(addprefix bench-,$(BENCH_GROUPS))
 
 setup: .venv/.stamp
@@ -77,6 +77,14 @@ avr-images: setup
 	cmake -S . -B build/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/avr-gcc.cmake -DTILDE_AVR_SPLIT_TESTS=ON > /dev/null
 	ninja -C build/avr
 
+# What the virtual rig runs, and nothing else: the virtual DeltaHand, the simavr harness and the
+# Mega image (`make native avr-images` builds and runs every test besides; the demo needs neither).
+sim-boards: setup
+	cmake -S . -B $(NATIVE) -G Ninja -DCMAKE_BUILD_TYPE=Release > /dev/null
+	ninja -C $(NATIVE) firmware/sim/deltahand/deltahand_sim firmware/sim/telehand_sim
+	cmake -S . -B build/avr -G Ninja -DCMAKE_TOOLCHAIN_FILE=cmake/avr-gcc.cmake -DTILDE_AVR_SPLIT_TESTS=ON > /dev/null
+	ninja -C build/avr firmware/telehand_mega/telehand.elf
+
 test: check-generated lint native avr m0 fuzz pytest policy-test hil
 	@echo "make test: all suites passed"
 
@@ -102,7 +110,7 @@ bench-policy: setup native
 bench-world: setup native
 	$(PY) bench/world.py
 
-demo: native avr-images
+demo: setup sim-boards
 	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo
 
 demo-sdk: native avr-images

@@ -5,28 +5,36 @@ is checked (the figures of a real run are in docs, not asserted here)."""
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import av
 import numpy as np
 import pytest
 
-from tilde_policy.world_demo import DemoConfig, evaluate_checkpoint, policy_configs, run_demo
+from tilde_policy.world_demo import DemoConfig, HeldFor, evaluate_checkpoint, policy_configs, run_demo
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.recorder import load_episode
+from tilde_sdk.recorder.episode_format import JOINT_STATE
+from tilde_sdk.sim.world.experts import rest_joints
 
 
 def test_world_demo_smoke(tmp_path: Path) -> None:
-    cfg = DemoConfig(n_demos=1, train_steps=1, n_eval=1, episode_time_s=3.0, reset_time_s=0.5, eval_time_s=1.5,
-                     n_videos=1)  # fmt: skip
+    # Seed 0's expert is home after ~3.5 s: the 6 s episode ends done_hold_s later, by the "next" key.
+    cfg = DemoConfig(n_demos=1, train_steps=1, n_eval=1, episode_time_s=6.0, reset_time_s=0.5, eval_time_s=1.5,
+                     n_videos=1, done_hold_s=0.5)  # fmt: skip
     res = run_demo(tmp_path / "out", cfg)
 
-    # 1 demonstration, recorded complete, with the world's camera
-    assert len(res.recorded) == 1 and len(res.expert_success) == 1
+    # 1 demonstration, recorded complete, with the world's camera, ended once the expert was home
+    assert len(res.recorded) == 1 and res.expert_success == [True]
     with load_episode(res.recorded[0]) as ep:
         assert ep.meta.get("complete", True)
         streams = ep.meta.get("rates", {}).get("streams", {})
         assert {"joint_state", "sliders", "cam_in_hand"} <= set(streams)
+        assert ep.meta["end_reason"] == "key next" and ep.meta["duration_s"] < 5.5
+        js = ep.stream(JOINT_STATE)
+        home = np.abs(js["position_um"][-5:] / 1000.0 - rest_joints()).max()
+        assert home <= 0.3, f"the episode ended with the hand {home:.2f} mm from home"
 
     # the dataset: 20 Hz steps with in-hand images from the world (not blank)
     assert res.dataset is not None and res.dataset_steps > 0
@@ -71,3 +79,20 @@ def test_chunks_execute_longer_than_the_training_windows_need() -> None:
     policy, data = policy_configs(Path("unused.zarr"), cfg)
     assert (policy.n_action_steps, data.n_action_steps) == (cfg.n_action_steps, cfg.window_action_steps)
     assert cfg.window_action_steps < cfg.n_action_steps <= cfg.horizon - cfg.n_obs_steps + 1
+
+
+def test_held_for_needs_the_condition_unbroken_for_the_hold() -> None:
+    held = HeldFor(1.0)
+    assert not held.update(True, 0.0) and not held.update(True, 0.9)
+    assert not held.update(False, 0.95)  # a break starts the count again
+    assert not held.update(True, 1.0) and not held.update(True, 1.9)
+    assert held.update(True, 2.0)
+    never = HeldFor(math.inf)
+    assert not any(never.update(True, t) for t in (0.0, 1e6))
+
+
+def test_demo_config_rejects_a_hold_outside_the_episode() -> None:
+    for bad in (-1.0, 6.0):
+        with pytest.raises(ValueError, match="done_hold_s must be None or in"):
+            DemoConfig(episode_time_s=6.0, done_hold_s=bad)
+    assert DemoConfig(done_hold_s=None).done_hold_s is None

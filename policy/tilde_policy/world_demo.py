@@ -50,6 +50,7 @@ from tilde_sdk.deltahand import DeltaHand
 from tilde_sdk.plot import from_recording, make_episode_plots
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus, load_episode
+from tilde_sdk.recorder.keys import EpisodeKey, QueueKeys
 from tilde_sdk.sim import VirtualDeltaHand
 from tilde_sdk.sim.process import REPO_ROOT
 from tilde_sdk.sim.rig import VirtualRig
@@ -73,6 +74,11 @@ class DemoConfig:
     episode_time_s: float = 6.0  # the expert is done in 2-4 s (6 s at worst, world only)
     reset_time_s: float = 0.5  # the hand is home by then (the expert ends there); the next scene is set up in it
     eval_time_s: float = 7.0
+    # An episode ends once it is done, held this long, as an operator presses "next" (LeRobot's right
+    # arrow): a demonstration once the expert is home, an evaluation once the block is in the goal
+    # with the hand home. None runs every episode to its time limit. The recorded tail still gives
+    # "done, stay" windows (1 s: 10 steps at 10 Hz), and the job saves ~50 s recording, ~35 s evaluating.
+    done_hold_s: float | None = 1.0
     image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1 mm per px at the block top
     batch_size: int = 64
     lr: float = 1e-3
@@ -106,6 +112,11 @@ class DemoConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.near_start_p <= 1.0:
             raise ValueError(f"DemoConfig.near_start_p must be in [0, 1], got {self.near_start_p}")
+        if self.done_hold_s is not None and not 0.0 <= self.done_hold_s < self.episode_time_s:
+            raise ValueError(
+                f"DemoConfig.done_hold_s must be None or in [0, episode_time_s={self.episode_time_s}), "
+                f"got {self.done_hold_s}"
+            )
 
 
 @dataclass
@@ -113,6 +124,7 @@ class EvalEpisode:
     seed: int
     success: bool
     first_success_s: float | None  # first time the task's check passed within the episode
+    done_s: float | None  # when the episode ended done (block in the goal, hand home, held), or None
     distance_mm: float  # block centre to goal at the end
     stop_reason: str
     closest_mm: float = float("nan")  # the nearest the block came to the goal within the episode
@@ -138,6 +150,24 @@ class DemoResult:
     @property
     def success_rate(self) -> float:
         return sum(e.success for e in self.evaluation) / max(1, len(self.evaluation))
+
+
+class HeldFor:
+    """Whether a condition has held without a break for `hold_s` on the caller's clock: when an
+    episode is done (a demonstration's expert home, an evaluation's block in the goal with the hand
+    home), not a moment's pass of the check on the way through."""
+
+    def __init__(self, hold_s: float) -> None:
+        self.hold_s = hold_s
+        self._since: float | None = None
+
+    def update(self, ok: bool, now: float) -> bool:
+        if not ok:
+            self._since = None
+            return False
+        if self._since is None:
+            self._since = now
+        return now - self._since >= self.hold_s
 
 
 class WorldFollower:
@@ -205,6 +235,8 @@ def record_demos(
     rest = rest_joints()
     expert_ok: list[bool] = []
     state: dict[str, Any] = {"near": 0}
+    keys = QueueKeys()  # "next" once the expert is done and home: the operator ends the episode
+    home = HeldFor(cfg.done_hold_s if cfg.done_hold_s is not None else math.inf)
     task = world.task
     if not isinstance(task, BlockSlide):
         raise TypeError(f"record_demos needs a BlockSlide world, got {type(task).__name__}")
@@ -216,6 +248,7 @@ def record_demos(
         reset_time_s=cfg.reset_time_s,
         rig={"rig": "virtual", "teleop": "direct twin", "world": "mujoco block_slide", "expert": "BlockSlideExpert"},
         calibration=tele.calibration().to_dict(),
+        status_interval_s=0.05,  # the done check below runs on the ticks
     )
 
     def prepare(index: int) -> None:
@@ -240,11 +273,17 @@ def record_demos(
                 _, expert, near = state.pop("next")
                 state["near"] += near
                 state["expert"] = expert
+                home.update(False, 0.0)
                 rig.operator.play(expert.pose)
+            elif s.event == "tick" and s.phase == "recording" and "expert" in state and "ended" not in state:
+                if home.update(state["expert"].done and _at(hand, rest, 0.3), time.monotonic()):
+                    state["ended"] = True
+                    keys.press(EpisodeKey.NEXT)
             elif s.event == "saved" or (s.event == "reset" and "expert" in state):
                 if "expert" in state:
                     expert_ok.append(world.success())
                     del state["expert"]
+                state.pop("ended", None)
                 rig.operator.play(lambda _t: [float(v) for v in rest])
                 if s.event == "saved" and s.saved < cfg.n_demos:  # in the reset phase, off the session's thread
                     th = state["preparing"] = threading.Thread(target=prepare, args=(s.episode_index + 1,), daemon=True)
@@ -258,7 +297,9 @@ def record_demos(
         task.near_start_p = cfg.near_start_p
         try:
             prepare(0)
-            result = RecordingSession(session_cfg, deltahand=hand, telehand=tele, cameras=[cam], on_status=show).run()
+            result = RecordingSession(
+                session_cfg, deltahand=hand, telehand=tele, cameras=[cam], keys=keys, on_status=show
+            ).run()
         finally:
             task.near_start_p = 0.0  # evaluation resets are the task's own
         bar.update(bar_task, completed=len(result.saved))
@@ -425,8 +466,9 @@ def evaluate(
     con: Console,
     video_frames: list[list[npt.NDArray[np.uint8]]],
 ) -> list[EvalEpisode]:
-    """K episodes: rest pose, a new world reset, the policy closed-loop for eval_time_s; success is the
-    task's check at the end (first_success_s also notes when it first held)."""
+    """K episodes: rest pose, a new world reset, the policy closed-loop for eval_time_s or until done
+    (`done_hold_s` with the block in the goal and the hand home); success is the task's check at the
+    end (first_success_s also notes when it first held)."""
     # One intra-op thread: the tiny model gains nothing from two (27 against 31 ms alone), and beside
     # the world, the camera and the board simulator a second thread mostly waits for a core.
     torch.set_num_threads(1)
@@ -444,12 +486,22 @@ def evaluate(
             first: list[float] = []
             closest = [math.inf]
             t0 = world.time
+            done = threading.Event()
+            settled = HeldFor(cfg.done_hold_s if cfg.done_hold_s is not None else math.inf)
+            ended: list[float] = []
 
-            def check(t0: float = t0, first: list[float] = first, closest: list[float] = closest) -> None:
+            def check(
+                t0: float = t0, first: list[float] = first, closest: list[float] = closest,
+                settled: HeldFor = settled, done: threading.Event = done, ended: list[float] = ended,
+            ) -> None:  # fmt: skip
                 if world.task is not None:
                     closest[0] = min(closest[0], world.task.info()["distance_mm"])
-                if not first and world.success():
+                ok = world.success()
+                if not first and ok:
                     first.append(world.time - t0)
+                if not done.is_set() and settled.update(ok and _at(hand, rest, 1.0), world.time):
+                    ended.append(world.time - t0)
+                    done.set()
 
             follower.on_step = check
             time.sleep(0.15)  # a few camera frames of the new scene before the first observation
@@ -457,7 +509,10 @@ def evaluate(
             with _frames_grabbed(cam, frames, 15.0, k < cfg.n_videos):
                 runner = PolicyRunner(lp, hand, {CAMERA: cam}, RunnerConfig(control_hz=50.0, seed=cfg.seed + k))
                 wall0, sim0 = time.monotonic(), world.time
-                res = runner.run(duration_s=cfg.eval_time_s)
+                runner.start(duration_s=cfg.eval_time_s)
+                res = None
+                while res is None:
+                    res = runner.stop() if done.is_set() else runner.wait(0.02)
                 realtime = (world.time - sim0) / max(1e-9, time.monotonic() - wall0)
             follower.on_step = None
             with world.lock:
@@ -467,8 +522,8 @@ def evaluate(
                 video_frames.append(frames)
             out.append(
                 EvalEpisode(
-                    seed, bool(ok), first[0] if first else None, dist, res.stop_reason, closest[0], realtime,
-                    res.stats.latency_ms_p95,
+                    seed, bool(ok), first[0] if first else None, ended[0] if ended else None, dist,
+                    res.stop_reason, closest[0], realtime, res.stats.latency_ms_p95,
                 )
             )  # fmt: skip
             n_ok = sum(e.success for e in out)
