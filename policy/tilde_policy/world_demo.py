@@ -4,10 +4,12 @@
    MuJoCo world, which follows the DeltaHand's measured joints in a background thread (50 Hz);
 2. record N demonstrations: a scripted expert (tilde_sdk.sim.world.experts) moves the TeleHand's
    sliders, twin mode carries the motion to the DeltaHand, the recorder takes sliders, targets, joint
-   states and the world's in-hand camera; each episode resets the world with its own seed;
+   states and the world's in-hand camera; each episode resets the world with its own seed and ends
+   once the expert is done and home (`done_hold_s`), as an operator presses "next";
 3. build the dataset (zarr replay buffer, 20 Hz, small images) and train a compact diffusion policy;
 4. evaluate K closed-loop episodes through the policy runner (the virtual DeltaHand alone, POSITION
-   mode), success by the task's check at the end of each episode (`world.task.success()` after `eval_time_s`);
+   mode), each until `eval_time_s` or done (the block in the goal, the hand home), success by the
+   task's check at the end of each episode (`world.task.success()`);
 5. print the success rate; write plots and an mp4 of a few evaluation episodes to the output folder.
 
     python -m tilde_policy.world_demo [--demos 50] [--train-steps 3000] [--eval 20] [--out build/world_demo]
@@ -88,6 +90,10 @@ class DemoConfig:
     # The share of demonstrations that start with the block 4.5-8 mm short of the goal, the hand at
     # rest (BlockSlide.near_start_p): where a policy that stopped short ends up (docs/world.md).
     near_start_p: float = 0.2
+    # How far short (BlockSlide.near_start_mm). From 3 mm, not the task's 4.5: policies trained on
+    # 4.5-8 mm stopped at 4.0-4.9 mm, just outside the 4 mm tolerance, and stayed there (a longer
+    # episode changed nothing): nothing showed them a push from rest that short (docs/world.md).
+    near_start_mm: tuple[float, float] = (3.0, 8.0)
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
@@ -112,6 +118,8 @@ class DemoConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.near_start_p <= 1.0:
             raise ValueError(f"DemoConfig.near_start_p must be in [0, 1], got {self.near_start_p}")
+        if not 0.0 < self.near_start_mm[0] <= self.near_start_mm[1]:
+            raise ValueError(f"DemoConfig.near_start_mm must be 0 < low <= high, got {self.near_start_mm}")
         if self.done_hold_s is not None and not 0.0 <= self.done_hold_s < self.episode_time_s:
             raise ValueError(
                 f"DemoConfig.done_hold_s must be None or in [0, episode_time_s={self.episode_time_s}), "
@@ -294,7 +302,7 @@ def record_demos(
             if s.event == "warning":
                 bar.console.print(f"      [yellow]{s.message}")
 
-        task.near_start_p = cfg.near_start_p
+        task.near_start_p, task.near_start_mm = cfg.near_start_p, cfg.near_start_mm
         try:
             prepare(0)
             result = RecordingSession(
@@ -670,8 +678,10 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
         res.times_s["bring_up"] = time.perf_counter() - t
         con.print(f"      engaged in {engaged.report.ramp_s:.2f} s; world follows at 50 Hz, camera 30 fps")
 
+        until = "" if cfg.done_hold_s is None else f", ended {cfg.done_hold_s:g} s after the expert is home"
         con.print(
-            f"[bold][2/5][/] recording {cfg.n_demos} demonstrations ({cfg.episode_time_s:g} s each) via twin mode"
+            f"[bold][2/5][/] recording {cfg.n_demos} demonstrations (up to {cfg.episode_time_s:g} s each{until}) "
+            "via twin mode"
         )
         t = time.perf_counter()
         session, res.expert_success = record_demos(rig, tele, hand, world, cam, out / "recordings", cfg, con)
@@ -705,8 +715,10 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     res.times_s["train"] = time.perf_counter() - t
     con.print(f"      {cfg.train_steps} steps in {res.times_s['train']:.0f} s, final loss {res.final_loss:.4f}; {ckpt}")
 
+    until = "" if cfg.done_hold_s is None else " or until done (block in the goal, hand home)"
     con.print(
-        f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner"
+        f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of up to {cfg.eval_time_s:g} s{until} "
+        "through the runner"
     )
     t = time.perf_counter()
     res.evaluation, videos = evaluate_on_hand(ckpt, out, world, cfg, con)
