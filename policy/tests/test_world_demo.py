@@ -12,12 +12,10 @@ import av
 import numpy as np
 import pytest
 
-from tilde_policy.evaluation.task_specs import task_spec
 from tilde_policy.world_demo import DemoConfig, HeldFor, evaluate_checkpoint, policy_configs, run_demo
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.recorder import load_episode
 from tilde_sdk.recorder.episode_format import JOINT_STATE
-from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import rest_joints
 
 
@@ -98,18 +96,3 @@ def test_demo_config_rejects_a_hold_outside_the_episode() -> None:
         with pytest.raises(ValueError, match="done_hold_s must be None or in"):
             DemoConfig(episode_time_s=6.0, done_hold_s=bad)
     assert DemoConfig(done_hold_s=None).done_hold_s is None
-
-
-def test_near_starts_come_from_the_demo_config_for_the_job_and_the_suite() -> None:
-    with pytest.raises(ValueError, match="near_start_mm must be 0 < low <= high"):
-        DemoConfig(near_start_mm=(5.0, 3.0))
-    task = task_spec("block_slide").demonstration_task()
-    assert isinstance(task, BlockSlide)
-    assert (task.near_start_p, task.near_start_mm) == (DemoConfig().near_start_p, DemoConfig().near_start_mm)
-    # reset with the block that far short of the goal
-    world = World(task)
-    task.near_start_p = 1.0
-    lo, hi = DemoConfig().near_start_mm
-    for k in range(10):
-        world.reset(np.random.default_rng(k), joints_mm=rest_joints())
-        assert task.near_start and lo - 0.5 <= task.info()["distance_mm"] <= hi + 0.5

@@ -90,10 +90,6 @@ class DemoConfig:
     # The share of demonstrations that start with the block 4.5-8 mm short of the goal, the hand at
     # rest (BlockSlide.near_start_p): where a policy that stopped short ends up (docs/world.md).
     near_start_p: float = 0.2
-    # How far short (BlockSlide.near_start_mm). From 3 mm, not the task's 4.5: policies trained on
-    # 4.5-8 mm stopped at 4.0-4.9 mm, just outside the 4 mm tolerance, and stayed there (a longer
-    # episode changed nothing): nothing showed them a push from rest that short (docs/world.md).
-    near_start_mm: tuple[float, float] = (3.0, 8.0)
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
@@ -118,8 +114,6 @@ class DemoConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.near_start_p <= 1.0:
             raise ValueError(f"DemoConfig.near_start_p must be in [0, 1], got {self.near_start_p}")
-        if not 0.0 < self.near_start_mm[0] <= self.near_start_mm[1]:
-            raise ValueError(f"DemoConfig.near_start_mm must be 0 < low <= high, got {self.near_start_mm}")
         if self.done_hold_s is not None and not 0.0 <= self.done_hold_s < self.episode_time_s:
             raise ValueError(
                 f"DemoConfig.done_hold_s must be None or in [0, episode_time_s={self.episode_time_s}), "
@@ -302,7 +296,7 @@ def record_demos(
             if s.event == "warning":
                 bar.console.print(f"      [yellow]{s.message}")
 
-        task.near_start_p, task.near_start_mm = cfg.near_start_p, cfg.near_start_mm
+        task.near_start_p = cfg.near_start_p
         try:
             prepare(0)
             result = RecordingSession(

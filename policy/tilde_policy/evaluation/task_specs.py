@@ -79,7 +79,7 @@ TASK_SPECS: dict[str, TaskSpec] = {
         error_key="distance_mm",
         error_label="mean distance to goal (mm)",
         # As the main job records them: a share start with the block a few mm short (docs/world.md).
-        demo_task=lambda: BlockSlide(near_start_p=DemoConfig().near_start_p, near_start_mm=DemoConfig().near_start_mm),
+        demo_task=lambda: BlockSlide(near_start_p=DemoConfig().near_start_p),
     ),
     "cap_twist": TaskSpec(
         "cap_twist",
