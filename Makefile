@@ -2,6 +2,7 @@
 #   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
 #   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy, world)
 #   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
+#   make sim-boards    only the virtual rig's binaries (virtual DeltaHand, simavr harness, Mega image): what demo builds
 #   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
 #   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger;
 #                      TASK block_slide, cap_twist or shape_insert

@@ -79,7 +79,8 @@ class DemoConfig:
     # An episode ends once it is done, held this long, as an operator presses "next" (LeRobot's right
     # arrow): a demonstration once the expert is home, an evaluation once the block is in the goal
     # with the hand home. None runs every episode to its time limit. The recorded tail still gives
-    # "done, stay" windows (1 s: 10 steps at 10 Hz), and the job saves ~50 s recording, ~35 s evaluating.
+    # "done, stay" windows (1 s: 10 steps at 10 Hz); the job records in ~280 s instead of ~327 and
+    # evaluates in 137-160 s instead of ~160 (docs/world.md).
     done_hold_s: float | None = 1.0
     image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1 mm per px at the block top
     batch_size: int = 64
