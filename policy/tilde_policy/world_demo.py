@@ -158,11 +158,14 @@ class DemoResult:
 class HeldFor:
     """Whether a condition has held without a break for `hold_s` on the caller's clock: when an
     episode is done (a demonstration's expert home, an evaluation's block in the goal with the hand
-    home), not a moment's pass of the check on the way through."""
+    home), not a moment's pass of the check on the way through. `hold_s` None: it never holds."""
 
-    def __init__(self, hold_s: float) -> None:
-        self.hold_s = hold_s
+    def __init__(self, hold_s: float | None) -> None:
+        self.hold_s = hold_s if hold_s is not None else math.inf
         self._since: float | None = None
+
+    def reset(self) -> None:
+        self._since = None
 
     def update(self, ok: bool, now: float) -> bool:
         if not ok:
@@ -239,7 +242,7 @@ def record_demos(
     expert_ok: list[bool] = []
     state: dict[str, Any] = {"near": 0}
     keys = QueueKeys()  # "next" once the expert is done and home: the operator ends the episode
-    home = HeldFor(cfg.done_hold_s if cfg.done_hold_s is not None else math.inf)
+    home = HeldFor(cfg.done_hold_s)
     task = world.task
     if not isinstance(task, BlockSlide):
         raise TypeError(f"record_demos needs a BlockSlide world, got {type(task).__name__}")
@@ -276,7 +279,7 @@ def record_demos(
                 _, expert, near = state.pop("next")
                 state["near"] += near
                 state["expert"] = expert
-                home.update(False, 0.0)
+                home.reset()
                 rig.operator.play(expert.pose)
             elif s.event == "tick" and s.phase == "recording" and "expert" in state and "ended" not in state:
                 if home.update(state["expert"].done and _at(hand, rest, 0.3), time.monotonic()):
@@ -490,7 +493,7 @@ def evaluate(
             closest = [math.inf]
             t0 = world.time
             done = threading.Event()
-            settled = HeldFor(cfg.done_hold_s if cfg.done_hold_s is not None else math.inf)
+            settled = HeldFor(cfg.done_hold_s)
             ended: list[float] = []
 
             def check(
