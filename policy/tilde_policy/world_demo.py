@@ -72,7 +72,7 @@ class DemoConfig:
 
     n_demos: int = 50  # the issue allows <= 50
     train_steps: int = 3000
-    n_eval: int = 20
+    n_eval: int = 30  # the issue asks >= 20; one checkpoint's 20-episode scores moved +-10 points; ~65 s more
     episode_time_s: float = 6.0  # the expert is done in 2-4 s (6 s at worst, world only)
     reset_time_s: float = 0.5  # the hand is home by then (the expert ends there); the next scene is set up in it
     eval_time_s: float = 7.0
@@ -95,7 +95,11 @@ class DemoConfig:
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
     horizon: int = 16
-    n_obs_steps: int = 2
+    # One observation step, not DP's two: with two the policy reads the hand's velocity and leans on
+    # it (copycat; it slowed and stopped short of the goal) more than on the image. The same rig
+    # dataset trained both ways, 40 unseen resets: 33/40 against 37/40 without boards, 39/40 on the
+    # rig; half the encoder work, so training takes ~424 s instead of ~550 (docs/world.md).
+    n_obs_steps: int = 1
     # 1.2 s executed per chunk: every new chunk is a fresh draw between pushing on and going home, and
     # fewer draws stop short less often (one checkpoint, 40 board-less resets: 4 steps 18/40, 8 steps
     # 27/40, 12 steps 34/40, 15 steps 34/40; through the rig 8 steps 70 %, 12 steps 90 %; docs/world.md).
