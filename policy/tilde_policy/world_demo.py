@@ -12,7 +12,7 @@
    task's check at the end of each episode (`world.task.success()`);
 5. print the success rate; write plots and an mp4 of a few evaluation episodes to the output folder.
 
-    python -m tilde_policy.world_demo [--demos 50] [--train-steps 3000] [--eval 20] [--out build/world_demo]
+    python -m tilde_policy.world_demo [--demos 50] [--train-steps 3000] [--eval 30] [--out build/world_demo]
     python -m tilde_policy.world_demo --checkpoint CKPT --out build/world_eval   # stage 4 alone
 """
 
@@ -95,10 +95,10 @@ class DemoConfig:
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
     horizon: int = 16
-    # One observation step, not DP's two: with two the policy reads the hand's velocity and leans on
-    # it (copycat; it slowed and stopped short of the goal) more than on the image. The same rig
-    # dataset trained both ways, 40 unseen resets: 33/40 against 37/40 without boards, 39/40 on the
-    # rig; half the encoder work, so training takes ~424 s instead of ~550 (docs/world.md).
+    # One observation step, not DP's two. With two the policy can read the hand's velocity, the
+    # "copycat" shortcut of behaviour cloning, and it stopped short more often. One rig dataset
+    # trained both ways, 40 unseen resets: 33/40 with two, 37/40 with one without boards, and 39/40
+    # on the rig. Half the encoder work: training ~424 s instead of ~550 (docs/world.md).
     n_obs_steps: int = 1
     # 1.2 s executed per chunk: every new chunk is a fresh draw between pushing on and going home, and
     # fewer draws stop short less often (one checkpoint, 40 board-less resets: 4 steps 18/40, 8 steps

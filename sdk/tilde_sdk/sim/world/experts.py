@@ -14,7 +14,7 @@ is the hard part: no fingertip can pass over the 20 mm block, and no single fing
    line (any two: neighbours push a face, fingers across the hand take over from the sides). A
    segment's configuration must line up at its start and push in reach to its end with a margin
    (PLAN_MARGIN_MM, for a block that turns or drifts); among those that go (nearly) furthest one is
-   drawn at random, so one reset has several demonstrations (multimodal: which finger or pair, where
+   drawn at random (those with COMFORT_MARGIN_MM of reach to spare at the goal first), so one reset has several demonstrations (multimodal: which finger or pair, where
    the hand-over falls). Idle fingers park outward, clear of the block's path.
 2. approach: the pushers go to a point a few mm behind the block's face (relative to the goal
    direction) at push height, below the block's top. Where the straight way would cut through the
@@ -60,6 +60,10 @@ F64 = npt.NDArray[np.float64]
 # Plans must reach this much further along the push than the nominal push target: the block turns
 # and drifts off the line, so its real path needs slack.
 PLAN_MARGIN_MM = 3.0
+# Among the modes that push to the goal, those with this much reach to spare there (beyond the push's
+# depth) are drawn first: a policy's push runs a little off the expert's, and the single-finger pushes
+# with 3-4 mm to spare were where trained policies ran a joint into its limit and stuck (docs/world.md).
+COMFORT_MARGIN_MM = 6.0
 MAX_REALIGNS = 2  # line-ups in one segment before it gives up and replans (a block that keeps drifting)
 STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see _desired)
 
@@ -318,6 +322,10 @@ class BlockSlideExpert(TipPathExpert):
         cands = self._candidates()
         push_ok = np.zeros((len(cands), len(grid)), dtype=bool)
         line_ok = np.zeros_like(push_ok)
+        comfy = [
+            self._reachable(self._tips_for(m, self._push_tips(m, self.goal, yaw, d, -self.depth - COMFORT_MARGIN_MM)))
+            for m in cands
+        ]
         for i, mode in enumerate(cands):
             for j, a in enumerate(grid):
                 c = centre + a * dist * d
@@ -348,6 +356,8 @@ class BlockSlideExpert(TipPathExpert):
                 return plan
             top = [i for i, r in enumerate(reach) if r >= best - (1 if best < len(grid) - 1 else 0)]
             top = [i for i in top if reach[i] == len(grid) - 1] or top
+            if reach[top[0]] == len(grid) - 1:
+                top = [i for i in top if comfy[i]] or top
             i = top[int(rng.integers(len(top)))]
             j_end = min(reach[i], best)
             if j_end >= len(grid) - 1:
