@@ -95,10 +95,10 @@ class DemoConfig:
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
     horizon: int = 16
-    # One observation step, not DP's two. With two the policy can read the hand's velocity, the
-    # "copycat" shortcut of behaviour cloning, and it stopped short more often. One rig dataset
-    # trained both ways, 40 unseen resets: 33/40 with two, 37/40 with one without boards, and 39/40
-    # on the rig. Half the encoder work: training ~424 s instead of ~550 (docs/world.md).
+    # One observation step, not DP's two: as good within the spread (two rig datasets trained both
+    # ways, 40 unseen resets without boards: 33 and 37/40 with two, 37 and 30/40 with one) and half
+    # the encoder and loader work, so training takes ~407 s instead of 519-638 s in the job; that
+    # pays for the 30 evaluation episodes (docs/world.md).
     n_obs_steps: int = 1
     # 1.2 s executed per chunk: every new chunk is a fresh draw between pushing on and going home, and
     # fewer draws stop short less often (one checkpoint, 40 board-less resets: 4 steps 18/40, 8 steps

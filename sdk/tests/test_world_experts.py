@@ -9,6 +9,7 @@ import pytest
 
 from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import (
+    COMFORT_MARGIN_MM,
     MAX_CALL_DT_S,
     BlockSlideExpert,
     BlockSlideExpertConfig,
@@ -35,6 +36,21 @@ def test_block_slide_expert_succeeds_on_random_resets() -> None:
     assert rate >= MIN_SUCCESS, rate
     # Multimodal: a pair, either finger alone (which one depends on the block and the draw).
     assert {"pair-0-3", "single-0", "single-3"} <= modes, modes
+
+
+def test_expert_draws_pushes_with_reach_to_spare_first() -> None:
+    """Resets where a single finger reaches the goal with 3-4 mm to spare and a pair with 10 or more:
+    the expert drew the single finger (trained policies then ran a joint into its limit there); now
+    it pushes with a mode that has COMFORT_MARGIN_MM to spare."""
+    w = World(BlockSlide())
+    rest = rest_joints()
+    for seed in (100_018, 100_030, 100_035):
+        rng = np.random.default_rng(seed)
+        w.reset(rng, joints_mm=rest)
+        ex = BlockSlideExpert(w, rng, start_joints_mm=rest)
+        spare = {m.name: ex.spare_reach_mm(m) for m in ex._candidates()}
+        assert any(0.0 <= v < COMFORT_MARGIN_MM for v in spare.values()), spare  # a tight mode is there
+        assert spare[ex.plan[-1][0].name] >= COMFORT_MARGIN_MM, (seed, ex.mode_name, spare)
 
 
 def test_block_slide_expert_with_random_goals() -> None:

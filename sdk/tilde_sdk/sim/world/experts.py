@@ -14,8 +14,9 @@ is the hard part: no fingertip can pass over the 20 mm block, and no single fing
    line (any two: neighbours push a face, fingers across the hand take over from the sides). A
    segment's configuration must line up at its start and push in reach to its end with a margin
    (PLAN_MARGIN_MM, for a block that turns or drifts); among those that go (nearly) furthest one is
-   drawn at random (those with COMFORT_MARGIN_MM of reach to spare at the goal first), so one reset has several demonstrations (multimodal: which finger or pair, where
-   the hand-over falls). Idle fingers park outward, clear of the block's path.
+   drawn at random (those with COMFORT_MARGIN_MM of reach to spare at the goal first), so one reset
+   has several demonstrations (multimodal: which finger or pair, where the hand-over falls). Idle
+   fingers park outward, clear of the block's path.
 2. approach: the pushers go to a point a few mm behind the block's face (relative to the goal
    direction) at push height, below the block's top. Where the straight way would cut through the
    block they follow its outline round it, on the nearer side, or where both are as near on the
@@ -322,10 +323,7 @@ class BlockSlideExpert(TipPathExpert):
         cands = self._candidates()
         push_ok = np.zeros((len(cands), len(grid)), dtype=bool)
         line_ok = np.zeros_like(push_ok)
-        comfy = [
-            self._reachable(self._tips_for(m, self._push_tips(m, self.goal, yaw, d, -self.depth - COMFORT_MARGIN_MM)))
-            for m in cands
-        ]
+        comfy = [self._reach_at_goal(m, COMFORT_MARGIN_MM) for m in cands]
         for i, mode in enumerate(cands):
             for j, a in enumerate(grid):
                 c = centre + a * dist * d
@@ -372,6 +370,24 @@ class BlockSlideExpert(TipPathExpert):
             else:
                 plan.append((cands[i], float(grid[j_end])))
             j0 = j_end
+
+    def _reach_at_goal(self, mode: PushMode, spare_mm: float) -> bool:
+        """Whether `mode` reaches `spare_mm` further than the push's depth with the block at the goal
+        (its yaw and push line as now)."""
+        centre, yaw = self._block()
+        d = self.goal - centre
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        return self._reachable(self._tips_for(mode, self._push_tips(mode, self.goal, yaw, d, -self.depth - spare_mm)))
+
+    def spare_reach_mm(self, mode: PushMode, step_mm: float = 0.5, most_mm: float = 15.0) -> float:
+        """How much further than the push's depth `mode` reaches with the block at the goal, to
+        `step_mm` (-step_mm: not even the depth)."""
+        spare = -step_mm
+        for m in np.arange(0.0, most_mm + 1e-9, step_mm):
+            if not self._reach_at_goal(mode, float(m)):
+                break
+            spare = float(m)
+        return spare
 
     def _fallback_mode(self) -> PushMode:
         centre, _ = self._block()
