@@ -323,7 +323,7 @@ class BlockSlideExpert(TipPathExpert):
         cands = self._candidates()
         push_ok = np.zeros((len(cands), len(grid)), dtype=bool)
         line_ok = np.zeros_like(push_ok)
-        comfy = [self._reach_at_goal(m, COMFORT_MARGIN_MM) for m in cands]
+        comfy = [self._reach_at_goal(m, COMFORT_MARGIN_MM, yaw, d) for m in cands]
         for i, mode in enumerate(cands):
             for j, a in enumerate(grid):
                 c = centre + a * dist * d
@@ -371,20 +371,20 @@ class BlockSlideExpert(TipPathExpert):
                 plan.append((cands[i], float(grid[j_end])))
             j0 = j_end
 
-    def _reach_at_goal(self, mode: PushMode, spare_mm: float) -> bool:
-        """Whether `mode` reaches `spare_mm` further than the push's depth with the block at the goal
-        (its yaw and push line as now)."""
-        centre, yaw = self._block()
-        d = self.goal - centre
-        d = d / max(float(np.linalg.norm(d)), 1e-9)
+    def _reach_at_goal(self, mode: PushMode, spare_mm: float, yaw: float, d: F64) -> bool:
+        """Whether `mode` reaches `spare_mm` further than the push's depth with the block at the goal,
+        at `yaw`, pushed along the unit vector `d`."""
         return self._reachable(self._tips_for(mode, self._push_tips(mode, self.goal, yaw, d, -self.depth - spare_mm)))
 
     def spare_reach_mm(self, mode: PushMode, step_mm: float = 0.5, most_mm: float = 15.0) -> float:
-        """How much further than the push's depth `mode` reaches with the block at the goal, to
-        `step_mm` (-step_mm: not even the depth)."""
+        """How much further than the push's depth `mode` reaches with the block at the goal (its yaw
+        and push line as now), to `step_mm` (-step_mm: not even the depth)."""
+        centre, yaw = self._block()
+        d = self.goal - centre
+        d = d / max(float(np.linalg.norm(d)), 1e-9)
         spare = -step_mm
         for m in np.arange(0.0, most_mm + 1e-9, step_mm):
-            if not self._reach_at_goal(mode, float(m)):
+            if not self._reach_at_goal(mode, float(m), yaw, d):
                 break
             spare = float(m)
         return spare
