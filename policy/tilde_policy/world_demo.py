@@ -75,7 +75,10 @@ class DemoConfig:
     n_eval: int = 30  # the issue asks >= 20; one checkpoint's 20-episode scores moved +-10 points; ~65 s more
     episode_time_s: float = 6.0  # the expert is done in 2-4 s (6 s at worst, world only)
     reset_time_s: float = 0.5  # the hand is home by then (the expert ends there); the next scene is set up in it
-    eval_time_s: float = 7.0
+    # 10 s, not 7: the episodes that failed at 7 s were mostly still pushing, 4-6 mm out (three
+    # checkpoints, 40 unseen resets without boards: 31->36, 36->38, 30->31/40 at 7->10 s; 14 s adds
+    # one more). The paper's Block Slide demonstrations took ~17 s (docs/world.md).
+    eval_time_s: float = 10.0
     # An episode ends once it is done, held this long, as an operator presses "next" (LeRobot's right
     # arrow): a demonstration once the expert is home, an evaluation once the block is in the goal
     # with the hand home. None runs every episode to its time limit. The recorded tail still gives
