@@ -12,7 +12,7 @@ import pytest
 
 from tilde_policy.evaluation.__main__ import main as evaluation_main
 from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
-from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, table, train_and_score, write_results
+from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, dagger, table, train_and_score, write_results
 from tilde_policy.evaluation.task_specs import TASK_SPECS, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig
@@ -156,3 +156,19 @@ def test_the_cli_runs_a_cap_twist_study(tmp_path: Path) -> None:
     assert "<!-- study:robustness:cap_twist -->" in text and "held-out object cap24" in text
     rows = json.loads((tmp_path / "cap_twist" / "robustness.json").read_text())
     assert len(rows) == 3 + len(TASK_SPECS["cap_twist"].test_objects) and all(r["task"] == "cap_twist" for r in rows)
+
+
+def test_the_dagger_study_fine_tunes_on_kept_corrections(tmp_path: Path) -> None:
+    """suite.dagger end to end at toy sizes: an untrained DP, the person taking over after 0.5 s on
+    two new resets, their successful corrections recorded and the policy fine-tuned on them through
+    `tilde-policy finetune`, then scored again on the same evaluation resets."""
+    cfg = SuiteConfig(n_demos=1, n_eval=1, eval_time_s=6.0, out=tmp_path)
+    cfg = replace(cfg, train=replace(cfg.train, train_steps=1, batch_size=4))
+    before, after = dagger(cfg, n_rollouts=2, takeover_s=0.5, finetune_steps=2, log=lambda _m: None)
+    assert before.condition == "before: 1 demonstrations" and before.episodes == after.episodes == 1
+    assert after.condition.startswith("after: + ") and after.condition.endswith("2 fine-tuning steps")
+    kept = int(after.condition.split("+ ")[1].split()[0])
+    assert 1 <= kept <= 2
+    corr = ReplayBuffer(tmp_path / "block_slide" / "dagger" / "corrections.zarr")
+    assert corr.n_episodes == kept
+    assert (tmp_path / "block_slide" / "dagger" / "dp_ft").is_dir()
