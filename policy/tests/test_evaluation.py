@@ -12,7 +12,16 @@ import pytest
 
 from tilde_policy.evaluation.__main__ import main as evaluation_main
 from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
-from tilde_policy.evaluation.suite import Arm, Score, SuiteConfig, dagger, table, train_and_score, write_results
+from tilde_policy.evaluation.suite import (
+    Arm,
+    Score,
+    SuiteConfig,
+    dagger,
+    demo_prefix,
+    table,
+    train_and_score,
+    write_results,
+)
 from tilde_policy.evaluation.task_specs import TASK_SPECS, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig
@@ -172,3 +181,18 @@ def test_the_dagger_study_fine_tunes_on_kept_corrections(tmp_path: Path) -> None
     corr = ReplayBuffer(tmp_path / "block_slide" / "dagger" / "corrections.zarr")
     assert corr.n_episodes == kept
     assert (tmp_path / "block_slide" / "dagger" / "dp_ft").is_dir()
+
+
+def test_efficiency_sizes_are_nested_prefixes_of_the_largest_set(tmp_path: Path) -> None:
+    cfg = SuiteConfig(n_demos=1, n_eval=1, out=tmp_path)
+    full = ReplayBuffer(demo_prefix(cfg, 3, 3, seed=1, log=lambda _m: None))
+    part = ReplayBuffer(demo_prefix(cfg, 2, 3, seed=1, log=lambda _m: None))
+    assert full.n_episodes == 3 and part.n_episodes == 2 and part.rate_hz == full.rate_hz
+    for i in range(2):
+        a, b = full.get_episode(i), part.get_episode(i)
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+        assert part.episode_meta(i) == full.episode_meta(i)
+    # A set that kept fewer than asked for (the 3-set passed off as a 5-set) fails, not returns 3.
+    (tmp_path / "data" / "block_slide_n3_s1.zarr").rename(tmp_path / "data" / "block_slide_n5_s1.zarr")
+    with pytest.raises(ValueError, match="fewer than the 4 asked for"):
+        demo_prefix(cfg, 4, 5, seed=1, log=lambda _m: None)

@@ -32,7 +32,7 @@ from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record
 from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig, train_policy
-from tilde_sdk.dataset import write_replay_buffer
+from tilde_sdk.dataset import ReplayBuffer, write_replay_buffer
 from tilde_sdk.sim.process import REPO_ROOT
 from tilde_sdk.sim.world import ObjectSpec, World
 
@@ -160,17 +160,34 @@ def ablation(cfg: SuiteConfig, seeds: Sequence[int] = (0,), log: Callable[[str],
     return out
 
 
+def demo_prefix(cfg: SuiteConfig, n: int, of: int, seed: int = 0, log: Callable[[str], None] = print) -> Path:
+    """The first `n` kept demonstrations of the `of`-demonstration set from `seed` (nested subsets:
+    a larger set holds every smaller one), written once and reused."""
+    full = demos(cfg, of, seed, log)
+    if n >= of:
+        return full
+    path = cfg.out / "data" / f"{cfg.spec.name}_first{n}_of{of}_s{seed}.zarr"
+    if not path.exists():
+        rb = ReplayBuffer(full)
+        if rb.n_episodes < n:
+            raise ValueError(f"{full}: {rb.n_episodes} kept demonstrations, fewer than the {n} asked for")
+        eps = [rb.get_episode(i) for i in range(n)]
+        write_replay_buffer(path, eps, rb.rate_hz, [rb.episode_meta(i) for i in range(n)], overwrite=True)
+    return path
+
+
 def efficiency(
     cfg: SuiteConfig,
-    sizes: Sequence[int] = (10, 20, 40, 80),
+    sizes: Sequence[int] = (20, 40, 60, 80),
     seeds: Sequence[int] = tuple(range(5)),
     log: Callable[[str], None] = print,
 ) -> list[Score]:
-    """DP with the camera; each seed its own demonstrations and training seed."""
+    """DP with the camera; each seed its own demonstrations (the sizes nested: the first n of the
+    largest set) and training seed."""
     out = []
     for n in sizes:
         for s in seeds:
-            data = demos(cfg, n, seed=s, log=log)
+            data = demo_prefix(cfg, n, max(sizes), seed=s, log=log)
             out.append(train_and_score(Arm("dp"), data, n, cfg, s, cfg.task_out / "efficiency" / f"n{n}_s{s}", log)[1])
     return out
 
@@ -199,15 +216,16 @@ DAGGER_SEED = 200_000  # the resets the person corrects on: neither demonstratio
 def dagger(
     cfg: SuiteConfig,
     n_rollouts: int = 20,
-    takeover_s: float = 3.0,
+    takeover_s: float | None = None,
     finetune_steps: int = 1000,
     log: Callable[[str], None] = print,
 ) -> list[Score]:
     """DP before and after one DAgger round: the policy runs on `n_rollouts` new resets; where it has
-    not succeeded by `takeover_s` the simulated person (the expert) takes over from the hand's pose,
-    and the correction is recorded (kept when it succeeds). The policy is fine-tuned from its
-    checkpoint on demonstrations plus corrections (`tilde-policy finetune`, the real path) and scored
-    again on the same evaluation resets."""
+    not succeeded by `takeover_s` (None: half the task's evaluation episode, 3 s on Block Slide) the
+    simulated person (the expert) takes over from the hand's pose, and the correction is recorded
+    (kept when it succeeds). The policy is fine-tuned from its checkpoint on demonstrations plus
+    corrections (`tilde-policy finetune`, the real path) and scored again on the same evaluation
+    resets."""
     from tilde_policy.cli import main as policy_cli
 
     out = cfg.task_out / "dagger"
@@ -216,6 +234,7 @@ def dagger(
     before.condition = f"before: {cfg.n_demos} demonstrations"
     lp, world, rest = load_policy(ckpt), World(cfg.spec.task(None)), cfg.spec.rest()
     person = cfg.spec.expert()
+    takeover_s = cfg.eval_s / 2 if takeover_s is None else takeover_s
     episodes, metas, taken = [], [], 0
     for i in range(n_rollouts):
         dur = cfg.eval_s + takeover_s
