@@ -310,15 +310,19 @@ class BlockSlideExpert(TipPathExpert):
         crossed = np.linalg.norm(homes[::-1] - approach[:, :2], axis=-1).sum()
         return bool(straight <= crossed)
 
+    def _push_line(self) -> tuple[F64, float, float, F64]:
+        """The block's centre and yaw, its distance to the goal and the unit vector toward the goal."""
+        centre, yaw = self._block()
+        d = self.goal - centre
+        dist = float(np.linalg.norm(d))
+        return centre, yaw, dist, d / max(dist, 1e-9)
+
     def _plan(self, rng: np.random.Generator, exclude: PushMode | None = None) -> list[tuple[PushMode, float]]:
         """Segments (mode, progress at which it hands over) covering the push from the block's start
         (progress 0) to the goal (1), the block's yaw kept. Each segment's mode can line up at its
         start and push in reach to its end, with a margin for a block that turns or drifts; among the
         modes that go (nearly) furthest, one at random. `exclude` may not start the plan (it stalled)."""
-        centre, yaw = self._block()
-        d = self.goal - centre
-        dist = float(np.linalg.norm(d))
-        d = d / max(dist, 1e-9)
+        centre, yaw, dist, d = self._push_line()
         grid = np.linspace(0.0, 1.0, 11)
         cands = self._candidates()
         push_ok = np.zeros((len(cands), len(grid)), dtype=bool)
@@ -379,9 +383,7 @@ class BlockSlideExpert(TipPathExpert):
     def spare_reach_mm(self, mode: PushMode, step_mm: float = 0.5, most_mm: float = 15.0) -> float:
         """How much further than the push's depth `mode` reaches with the block at the goal (its yaw
         and push line as now), to `step_mm` (-step_mm: not even the depth)."""
-        centre, yaw = self._block()
-        d = self.goal - centre
-        d = d / max(float(np.linalg.norm(d)), 1e-9)
+        _, yaw, _, d = self._push_line()
         spare = -step_mm
         for m in np.arange(0.0, most_mm + 1e-9, step_mm):
             if not self._reach_at_goal(mode, float(m), yaw, d):
@@ -390,9 +392,7 @@ class BlockSlideExpert(TipPathExpert):
         return spare
 
     def _fallback_mode(self) -> PushMode:
-        centre, _ = self._block()
-        d = self.goal - centre
-        back = -d / max(float(np.linalg.norm(d)), 1e-9)
+        back = -self._push_line()[3]
         home = self.kin.home()[:, :2]
         f = int(np.argmax(home @ back))
         return PushMode((f,), (0.0,))
