@@ -16,6 +16,8 @@ from tilde_policy.evaluation.suite import (
     Arm,
     Score,
     SuiteConfig,
+    arm_key,
+    code_digest,
     dagger,
     demo_prefix,
     table,
@@ -173,14 +175,36 @@ def test_the_dagger_study_fine_tunes_on_kept_corrections(tmp_path: Path) -> None
     `tilde-policy finetune`, then scored again on the same evaluation resets."""
     cfg = SuiteConfig(n_demos=1, n_eval=1, eval_time_s=6.0, out=tmp_path)
     cfg = replace(cfg, train=replace(cfg.train, train_steps=1, batch_size=4))
-    before, after = dagger(cfg, n_rollouts=2, takeover_s=0.5, finetune_steps=2, log=lambda _m: None)
-    assert before.condition == "before: 1 demonstrations" and before.episodes == after.episodes == 1
+    before, ctl, after = dagger(cfg, n_rollouts=2, takeover_s=0.5, finetune_steps=2, log=lambda _m: None)
+    assert before.condition == "before: 1 demonstrations" and before.episodes == ctl.episodes == after.episodes == 1
+    assert ctl.condition == "control: no corrections, 2 fine-tuning steps on the demonstrations alone"
     assert after.condition.startswith("after: + ") and after.condition.endswith("2 fine-tuning steps")
     kept = int(after.condition.split("+ ")[1].split()[0])
     assert 1 <= kept <= 2
     corr = ReplayBuffer(tmp_path / "block_slide" / "dagger" / "corrections.zarr")
     assert corr.n_episodes == kept
     assert (tmp_path / "block_slide" / "dagger" / "dp_ft").is_dir()
+    assert (tmp_path / "block_slide" / "dagger" / "dp_ctl").is_dir()
+
+
+def test_an_arm_is_reused_only_with_the_same_key(tmp_path: Path) -> None:
+    """A study cut off and run again (or extended by seeds) reads back the arms this code already
+    trained and scored; anything in the key that differs, or `reuse=False`, trains again."""
+    cfg = SuiteConfig(n_demos=1, n_eval=1, eval_time_s=1.0, out=tmp_path)
+    cfg = replace(cfg, train=replace(cfg.train, train_steps=1, batch_size=4))
+    data = demo_prefix(cfg, 1, 1, log=lambda _m: None)
+    logs: list[str] = []
+    ckpt, first = train_and_score(Arm("bc", camera=False), data, 1, cfg, 0, tmp_path / "bc", logs.append)
+    mtime = (tmp_path / "bc" / "score.json").stat().st_mtime_ns
+    again, second = train_and_score(Arm("bc", camera=False), data, 1, cfg, 0, tmp_path / "bc", logs.append)
+    assert again == ckpt and second == first and "reused" in logs[-1]
+    assert (tmp_path / "bc" / "score.json").stat().st_mtime_ns == mtime
+    for other in (replace(cfg, n_eval=2), replace(cfg, reuse=False)):
+        train_and_score(Arm("bc", camera=False), data, 1, other, 0, tmp_path / "bc", logs.append)
+        assert "reused" not in logs[-1]
+    key = arm_key(Arm("bc", camera=False), data, 1, cfg, 0)
+    assert key["code"] == code_digest() and len(key["code"]) == 64
+    assert arm_key(Arm("bc", camera=False), data, 1, cfg, 1) != key
 
 
 def test_efficiency_sizes_are_nested_prefixes_of_the_largest_set(tmp_path: Path) -> None:

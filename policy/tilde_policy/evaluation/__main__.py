@@ -25,9 +25,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=None, help="efficiency: numbers of demonstrations")
     ap.add_argument("--out", type=Path, default=base.out, help="data, runs and <study>.json")
     ap.add_argument("--results", type=Path, default=base.results, help="the markdown the tables go into")
+    ap.add_argument(
+        "--fresh", action="store_true", help="train every arm again (default: reuse arms trained by the same code)"
+    )
     a = ap.parse_args(argv)
     train = replace(base.train, train_steps=a.train_steps)
-    cfg = replace(base, task=a.task, n_demos=a.demos, n_eval=a.eval, train=train, out=a.out, results=a.results)
+    cfg = replace(
+        base, task=a.task, n_demos=a.demos, n_eval=a.eval, train=train, out=a.out, results=a.results, reuse=not a.fresh
+    )
     command = "python -m tilde_policy.evaluation " + shlex.join(argv)
     for study in STUDIES if a.study == "all" else [a.study]:
         kw: dict[str, object] = {}

@@ -5,6 +5,9 @@ Demonstrations and rollouts run without boards (direct.py: the same world, exper
 and policy code, simulated time), so a study trains and scores many policies in minutes per policy
 rather than hours. Each study writes its figures to build/eval/<study>.json and its table into
 docs/results.md between `<!-- study:NAME -->` markers; tables of studies not run are left as they are.
+Each trained arm leaves its score and key (arm_key: arm, data, seeds, configs and a digest of the code)
+in its run folder, so a study cut off and run again, or run with more seeds, trains only what is new
+(`--fresh` trains everything again).
 
     python -m tilde_policy.evaluation ablation --task cap_twist   # DP / BC / IBC x state / state+camera
     python -m tilde_policy.evaluation efficiency --task shape_insert  # success against the number of demos
@@ -16,6 +19,7 @@ docs/results.md between `<!-- study:NAME -->` markers; tables of studies not run
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import time
@@ -28,6 +32,8 @@ import numpy as np
 import numpy.typing as npt
 import torch
 
+import tilde_policy
+import tilde_sdk
 from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record_direct, rollout
 from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
 from tilde_policy.runner import load_policy
@@ -52,6 +58,7 @@ class SuiteConfig:
     direct: DirectConfig = field(default_factory=DirectConfig)
     out: Path = OUT
     results: Path = RESULTS_MD  # the markdown the tables go into
+    reuse: bool = True  # an arm already trained and scored with the same key (arm_key) is not run again
 
     def __post_init__(self) -> None:
         task_spec(self.task)  # a precise error for an unknown task, before anything runs
@@ -130,14 +137,67 @@ def _score(
     return Score(arm, n_demos, seed, sum(r.success for r in rolls), len(rolls), err, train_s, condition, cfg.task)
 
 
+def code_digest() -> str:
+    """sha256 of the policy and SDK packages' sources: a trained arm is reused only by the same code."""
+    h = hashlib.sha256()
+    for pkg in (tilde_policy, tilde_sdk):
+        root = Path(pkg.__path__[0])
+        for f in sorted(root.rglob("*.py")):
+            h.update(f"{pkg.__name__}/{f.relative_to(root).as_posix()}\0".encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def arm_key(arm: Arm, data: Path, n_demos: int, cfg: SuiteConfig, seed: int) -> dict[str, Any]:
+    """Everything an arm's score depends on, as JSON: two runs with equal keys train the same policy on
+    the same demonstrations and score it on the same resets."""
+    key = {
+        "arm": asdict(arm),
+        "task": cfg.task,
+        "data": str(data.resolve()),
+        "n_demos": n_demos,
+        "seed": seed,
+        "n_eval": cfg.n_eval,
+        "eval_s": cfg.eval_s,
+        "train": asdict(cfg.train),
+        "direct": asdict(cfg.direct),
+        "code": code_digest(),
+    }
+    loaded: dict[str, Any] = json.loads(json.dumps(key, default=str))  # as it reads back from disk
+    return loaded
+
+
+SCORE_FILE = "score.json"
+
+
+def _reused(out: Path, key: dict[str, Any]) -> tuple[Path, Score] | None:
+    f = out / SCORE_FILE
+    if not f.exists():
+        return None
+    saved = json.loads(f.read_text())
+    ckpt = Path(saved.get("checkpoint", ""))
+    if saved.get("key") != key or not ckpt.is_dir():
+        return None
+    return ckpt, Score(**saved["score"])
+
+
 def train_and_score(
     arm: Arm, data: Path, n_demos: int, cfg: SuiteConfig, seed: int, out: Path, log: Callable[[str], None] = print
 ) -> tuple[Path, Score]:
+    """Train one arm and score it; with `cfg.reuse`, an arm this code already trained and scored in
+    `out` with the same key (a study cut off and run again, or extended by seeds) is read back."""
+    key = arm_key(arm, data, n_demos, cfg, seed)
+    if cfg.reuse and (done := _reused(out, key)) is not None:
+        log(f"  {arm.name:<22} seed {seed}: {done[1].successes}/{done[1].episodes} (reused: {out / SCORE_FILE})")
+        return done
+    (out / SCORE_FILE).unlink(missing_ok=True)
     t = time.perf_counter()
     cams = (CAMERA,) if arm.camera else ()
     ckpt, _ = train_policy(data, out, replace(cfg.train, seed=seed), False, policy_type=arm.policy, cameras=cams)
     train_s = time.perf_counter() - t
     s = _score(cfg, arm.name, n_demos, seed, score(ckpt, cfg), train_s)
+    saved = {"key": key, "checkpoint": str(ckpt.resolve()), "score": asdict(s)}
+    (out / SCORE_FILE).write_text(json.dumps(saved, indent=1))
     log(
         f"  {arm.name:<22} seed {seed}: {s.successes}/{s.episodes} ({s.rate:.0%}), "
         f"{cfg.spec.error_label} {s.mean_error:.1f}, trained in {train_s:.0f} s"
@@ -213,11 +273,21 @@ def robustness(cfg: SuiteConfig, log: Callable[[str], None] = print) -> list[Sco
 DAGGER_SEED = 200_000  # the resets the person corrects on: neither demonstrations nor evaluation
 
 
+def _finetune(ckpt: Path, data: Sequence[Path], out: Path, steps: int) -> None:
+    """`tilde-policy finetune` (the real path): `steps` more steps from `ckpt` on `data`."""
+    from tilde_policy.cli import main as policy_cli
+
+    n = str(steps)
+    args = ["finetune", "--from", str(ckpt), "--data", *map(str, data), "--out", str(out), "--steps", n]
+    policy_cli([*args, "--checkpoint-every", n, "--val-every", n, "--warmup-steps", "0", "--no-progress"])
+
+
 def dagger(
     cfg: SuiteConfig,
     n_rollouts: int = 20,
     takeover_s: float | None = None,
     finetune_steps: int = 1000,
+    control: bool = True,
     log: Callable[[str], None] = print,
 ) -> list[Score]:
     """DP before and after one DAgger round: the policy runs on `n_rollouts` new resets; where it has
@@ -225,13 +295,20 @@ def dagger(
     simulated person (the expert) takes over from the hand's pose, and the correction is recorded
     (kept when it succeeds). The policy is fine-tuned from its checkpoint on demonstrations plus
     corrections (`tilde-policy finetune`, the real path) and scored again on the same evaluation
-    resets."""
-    from tilde_policy.cli import main as policy_cli
-
+    resets. `control`: also fine-tuned the same number of steps on the demonstrations alone, so
+    that what the corrections add is told apart from what more training adds."""
     out = cfg.task_out / "dagger"
     data = demos(cfg, cfg.n_demos, log=log)
     ckpt, before = train_and_score(Arm("dp"), data, cfg.n_demos, cfg, 0, out / "dp", log)
     before.condition = f"before: {cfg.n_demos} demonstrations"
+    rows = [before]
+    if control:
+        t = time.perf_counter()
+        _finetune(ckpt, [data], out / "dp_ctl", finetune_steps)
+        ctl = _score(cfg, before.arm, cfg.n_demos, 0, score(out / "dp_ctl", cfg), time.perf_counter() - t)
+        ctl.condition = f"control: no corrections, {finetune_steps} fine-tuning steps on the demonstrations alone"
+        log(f"  control: {ctl.successes}/{ctl.episodes} ({ctl.rate:.0%})")
+        rows.append(ctl)
     lp, world, rest = load_policy(ckpt), World(cfg.spec.task(None)), cfg.spec.rest()
     person = cfg.spec.expert()
     takeover_s = cfg.eval_s / 2 if takeover_s is None else takeover_s
@@ -247,16 +324,14 @@ def dagger(
             metas.append({"seed": DAGGER_SEED + i, "tags": ["dagger"], "takeover_s": takeover_s})
     log(f"  DAgger: the person took over in {taken}/{n_rollouts} rollouts; {len(episodes)} corrections kept")
     if not episodes:
-        return [before]
+        return rows
     corr = write_replay_buffer(out / "corrections.zarr", episodes, cfg.direct.rate_hz, metas, overwrite=True)
     t = time.perf_counter()
-    n = str(finetune_steps)
-    args = ["finetune", "--from", str(ckpt), "--data", str(data), str(corr.path), "--out", str(out / "dp_ft")]
-    policy_cli([*args, "--steps", n, "--checkpoint-every", n, "--val-every", n, "--warmup-steps", "0", "--no-progress"])
+    _finetune(ckpt, [data, corr.path], out / "dp_ft", finetune_steps)
     after = _score(cfg, before.arm, cfg.n_demos, 0, score(out / "dp_ft", cfg), time.perf_counter() - t)
     after.condition = f"after: + {len(episodes)} corrections, {finetune_steps} fine-tuning steps"
     log(f"  after DAgger: {after.successes}/{after.episodes} ({after.rate:.0%})")
-    return [before, after]
+    return [*rows, after]
 
 
 STUDIES: dict[str, Callable[..., list[Score]]] = {
