@@ -74,6 +74,9 @@ def test_a_study_trains_scores_and_writes_its_table(tmp_path: Path) -> None:
         ckpt, s = train_and_score(arm, data, 2, cfg, 0, tmp_path / arm.policy, log=lambda _m: None)
         assert ckpt.exists() and s.episodes == 2 and s.n_demos == 2 and 0 <= s.successes <= 2
         assert np.isfinite(s.mean_error) and s.task == "block_slide"
+        assert [e["seed"] for e in s.per_episode] == [100_000, 100_001]  # each episode's end, in order
+        assert all({"success", "distance_mm", "tilt_deg"} <= e.keys() for e in s.per_episode)
+        assert s.successes == sum(e["success"] for e in s.per_episode)
     lp = load_policy(ckpt)
     r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 0.5, keep_frames=True)
     assert isinstance(r.success, bool) and len(r.frames) == 5  # one per 0.1 s policy step

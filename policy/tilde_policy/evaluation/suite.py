@@ -101,6 +101,8 @@ class Score:
     train_s: float
     condition: str = ""
     task: str = "block_slide"
+    # Each episode's end: the task's info() and success, in evaluation order (which check failed where).
+    per_episode: list[dict[str, float]] = field(default_factory=list)
 
     @property
     def rate(self) -> float:
@@ -134,7 +136,8 @@ def _score(
     cfg: SuiteConfig, arm: str, n_demos: int, seed: int, rolls: Sequence[Rollout], train_s: float, condition: str = ""
 ) -> Score:
     err = float(np.mean([cfg.spec.error(r.info) for r in rolls]))
-    return Score(arm, n_demos, seed, sum(r.success for r in rolls), len(rolls), err, train_s, condition, cfg.task)
+    ends = [{"seed": float(r.seed), "success": float(r.success), **r.info} for r in rolls]
+    return Score(arm, n_demos, seed, sum(r.success for r in rolls), len(rolls), err, train_s, condition, cfg.task, ends)
 
 
 def code_digest() -> str:
