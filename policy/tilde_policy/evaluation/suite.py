@@ -19,6 +19,7 @@ in its run folder, so a study cut off and run again, or run with more seeds, tra
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import re
@@ -140,6 +141,7 @@ def _score(
     return Score(arm, n_demos, seed, sum(r.success for r in rolls), len(rolls), err, train_s, condition, cfg.task, ends)
 
 
+@functools.cache  # the code this process imported: read once, not once per arm
 def code_digest() -> str:
     """sha256 of the policy and SDK packages' sources: a trained arm is reused only by the same code."""
     h = hashlib.sha256()
@@ -276,13 +278,16 @@ def robustness(cfg: SuiteConfig, log: Callable[[str], None] = print) -> list[Sco
 DAGGER_SEED = 200_000  # the resets the person corrects on: neither demonstrations nor evaluation
 
 
-def _finetune(ckpt: Path, data: Sequence[Path], out: Path, steps: int) -> None:
-    """`tilde-policy finetune` (the real path): `steps` more steps from `ckpt` on `data`."""
+def _finetuned(cfg: SuiteConfig, before: Score, ckpt: Path, data: Sequence[Path], out: Path, steps: int) -> Score:
+    """`tilde-policy finetune` (the real path): `steps` more steps from `ckpt` on `data`, scored on the
+    evaluation resets as `before` was."""
     from tilde_policy.cli import main as policy_cli
 
+    t = time.perf_counter()
     n = str(steps)
     args = ["finetune", "--from", str(ckpt), "--data", *map(str, data), "--out", str(out), "--steps", n]
     policy_cli([*args, "--checkpoint-every", n, "--val-every", n, "--warmup-steps", "0", "--no-progress"])
+    return _score(cfg, before.arm, before.n_demos, before.seed, score(out, cfg), time.perf_counter() - t)
 
 
 def dagger(
@@ -306,9 +311,7 @@ def dagger(
     before.condition = f"before: {cfg.n_demos} demonstrations"
     rows = [before]
     if control:
-        t = time.perf_counter()
-        _finetune(ckpt, [data], out / "dp_ctl", finetune_steps)
-        ctl = _score(cfg, before.arm, cfg.n_demos, 0, score(out / "dp_ctl", cfg), time.perf_counter() - t)
+        ctl = _finetuned(cfg, before, ckpt, [data], out / "dp_ctl", finetune_steps)
         ctl.condition = f"control: no corrections, {finetune_steps} fine-tuning steps on the demonstrations alone"
         log(f"  control: {ctl.successes}/{ctl.episodes} ({ctl.rate:.0%})")
         rows.append(ctl)
@@ -329,9 +332,7 @@ def dagger(
     if not episodes:
         return rows
     corr = write_replay_buffer(out / "corrections.zarr", episodes, cfg.direct.rate_hz, metas, overwrite=True)
-    t = time.perf_counter()
-    _finetune(ckpt, [data, corr.path], out / "dp_ft", finetune_steps)
-    after = _score(cfg, before.arm, cfg.n_demos, 0, score(out / "dp_ft", cfg), time.perf_counter() - t)
+    after = _finetuned(cfg, before, ckpt, [data, corr.path], out / "dp_ft", finetune_steps)
     after.condition = f"after: + {len(episodes)} corrections, {finetune_steps} fine-tuning steps"
     log(f"  after DAgger: {after.successes}/{after.episodes} ({after.rate:.0%})")
     return [*rows, after]
