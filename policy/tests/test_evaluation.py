@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tilde_policy.evaluation import suite
 from tilde_policy.evaluation.__main__ import main as evaluation_main
 from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
 from tilde_policy.evaluation.suite import (
@@ -220,6 +221,36 @@ def test_efficiency_sizes_are_nested_prefixes_of_the_largest_set(tmp_path: Path)
         assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
         assert part.episode_meta(i) == full.episode_meta(i)
     # A set that kept fewer than asked for (the 3-set passed off as a 5-set) fails, not returns 3.
-    (tmp_path / "data" / "block_slide_n3_s1.zarr").rename(tmp_path / "data" / "block_slide_n5_s1.zarr")
+    d = tmp_path / "data"
+    (d / "block_slide_n3_s1.zarr").rename(d / "block_slide_n5_s1.zarr")
+    key = json.loads((d / "block_slide_n3_s1.zarr.key.json").read_text())
+    (d / "block_slide_n5_s1.zarr.key.json").write_text(json.dumps({**key, "n": 5}))
     with pytest.raises(ValueError, match="fewer than the 4 asked for"):
         demo_prefix(cfg, 4, 5, seed=1, log=lambda _m: None)
+
+
+def test_demonstrations_are_recorded_again_when_their_key_differs(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A set is reused only with the key it was written with (task, n, seed, recording config, the
+    code's digest): changed code (an expert edited since) or a set without a key records it again,
+    and the nested subsets follow the set they come from."""
+    cfg = SuiteConfig(n_demos=1, n_eval=1, out=tmp_path)
+    logs: list[str] = []
+    sub = demo_prefix(cfg, 1, 2, log=logs.append)
+    full = tmp_path / "data" / "block_slide_n2_s0.zarr"
+    assert sum("demos:" in m for m in logs) == 1
+    assert json.loads((tmp_path / "data" / (full.name + ".key.json")).read_text())["code"] == code_digest()
+    stamps = {p: p.stat().st_mtime_ns for p in (full, sub)}
+    demo_prefix(cfg, 1, 2, log=logs.append)
+    assert sum("demos:" in m for m in logs) == 1 and {p: p.stat().st_mtime_ns for p in stamps} == stamps
+    demo_prefix(replace(cfg, direct=replace(cfg.direct, joint_noise_mm=0.3)), 1, 2, log=logs.append)
+    assert sum("demos:" in m for m in logs) == 2  # another recording config
+    monkeypatch.setattr(suite, "code_digest", lambda: "other code")
+    key_before = (tmp_path / "data" / (sub.name + ".key.json")).read_text()
+    demo_prefix(cfg, 1, 2, log=logs.append)
+    assert sum("demos:" in m for m in logs) == 3
+    assert (tmp_path / "data" / (sub.name + ".key.json")).read_text() != key_before  # the subset is cut again
+    (tmp_path / "data" / (full.name + ".key.json")).unlink()  # data from before keys: not trusted
+    demo_prefix(cfg, 1, 2, log=logs.append)
+    assert sum("demos:" in m for m in logs) == 4 and ReplayBuffer(sub).n_episodes == 1
