@@ -112,29 +112,35 @@ class Score:
 
 def demos(cfg: SuiteConfig, n: int, seed: int = 0, log: Callable[[str], None] = print) -> Path:
     """The task's demonstrations by its multimodal expert (n episodes from `seed`), recorded once and
-    reused while the key beside them (data_key) matches: other code or another recording config records
-    them again, so an expert changed since leaves no stale set behind."""
+    reused while the key beside them (_demos_key) matches: other code or another recording config
+    records them again, so an expert changed since leaves no stale set behind."""
     spec = cfg.spec
     path = cfg.out / "data" / f"{spec.name}_n{n}_s{seed}.zarr"
-    direct = replace(cfg.direct, episode_time_s=spec.episode_time_s)
-    key = _as_read_back({"task": spec.name, "n": n, "seed": seed, "direct": asdict(direct), "code": code_digest()})
-    if not _data_is(path, key):
+
+    def record() -> None:
         t = time.perf_counter()
-        _key_file(path).unlink(missing_ok=True)  # a recording cut off part way leaves no key
+        direct = replace(cfg.direct, episode_time_s=spec.episode_time_s)
         d = record_direct(World(spec.demonstration_task()), spec.expert(), n, seed * 1000, path, spec.rest(), direct)
-        _key_file(path).write_text(json.dumps(key, indent=1))
         log(f"  demos: {d.kept}/{n} kept (expert success), {d.steps} steps, {time.perf_counter() - t:.0f} s -> {path}")
+
+    _written_once(path, _demos_key(cfg, n, seed), record)
     return path
 
 
-def _key_file(data: Path) -> Path:
-    return data.with_name(data.name + ".key.json")
+def _demos_key(cfg: SuiteConfig, n: int, seed: int) -> dict[str, Any]:
+    direct = replace(cfg.direct, episode_time_s=cfg.spec.episode_time_s)
+    return _as_read_back({"task": cfg.spec.name, "n": n, "seed": seed, "direct": asdict(direct), "code": code_digest()})
 
 
-def _data_is(data: Path, key: dict[str, Any]) -> bool:
-    """Whether `data` exists and was written with `key` (data without a key is not trusted)."""
-    f = _key_file(data)
-    return data.is_dir() and f.is_file() and json.loads(f.read_text()) == key
+def _written_once(data: Path, key: dict[str, Any], write: Callable[[], None]) -> None:
+    """Run `write` unless `data` is there with `key` beside it (data without a key is not trusted).
+    The key is written last, so a write cut off part way is never taken for done."""
+    f = data.with_name(data.name + ".key.json")
+    if data.is_dir() and f.is_file() and json.loads(f.read_text()) == key:
+        return
+    f.unlink(missing_ok=True)
+    write()
+    f.write_text(json.dumps(key, indent=1))
 
 
 def score(ckpt: Path, cfg: SuiteConfig, obj: ObjectSpec | None = None, perturb_mm: float = 0.0) -> list[Rollout]:
@@ -251,15 +257,15 @@ def demo_prefix(cfg: SuiteConfig, n: int, of: int, seed: int = 0, log: Callable[
     if n >= of:
         return full
     path = cfg.out / "data" / f"{cfg.spec.name}_first{n}_of{of}_s{seed}.zarr"
-    key = {"first": n, "of": json.loads(_key_file(full).read_text())}
-    if not _data_is(path, key):
+
+    def cut() -> None:
         rb = ReplayBuffer(full)
         if rb.n_episodes < n:
             raise ValueError(f"{full}: {rb.n_episodes} kept demonstrations, fewer than the {n} asked for")
         eps = [rb.get_episode(i) for i in range(n)]
-        _key_file(path).unlink(missing_ok=True)
         write_replay_buffer(path, eps, rb.rate_hz, [rb.episode_meta(i) for i in range(n)], overwrite=True)
-        _key_file(path).write_text(json.dumps(key, indent=1))
+
+    _written_once(path, {"first": n, "of": _demos_key(cfg, of, seed)}, cut)
     return path
 
 
