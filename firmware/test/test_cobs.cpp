@@ -51,6 +51,7 @@ TEST_CASE("cobs decode rejects malformed blocks") {
 
 TEST_CASE("cobs round-trips random data with zero runs") {
   test_util::Rng rng(99U);
+  test_util::FirstFail encode, zero_free, decode, same;
   for (int round = 0; round < 40; ++round) {
     const size_t len = static_cast<size_t>(rng.next() % 400UL);
     for (size_t i = 0; i < len; ++i) {
@@ -58,13 +59,16 @@ TEST_CASE("cobs round-trips random data with zero runs") {
       g_dec[i] = r < 64U ? 0U : r;
     }
     const size_t e = cobs_encode(g_dec, len, g_enc, kBuf);
-    REQUIRE(e > 0U);
+    encode.note(e > 0U, round);
     for (size_t i = 0; i < e; ++i) {
-      CHECK_NE(g_enc[i], 0U);
+      zero_free.note(g_enc[i] != 0U, round, static_cast<long>(i));
     }
     size_t d = 0;
-    CHECK(cobs_decode(g_enc, e, g_out, kBuf, d));
-    CHECK_EQ(d, len);
-    CHECK(test_util::equal(g_out, g_dec, len));
+    decode.note(cobs_decode(g_enc, e, g_out, kBuf, d) && d == len, round);
+    same.note(test_util::equal(g_out, g_dec, len), round);
   }
+  CHECK_EQ(encode.at, -1L);
+  CHECK_EQ(zero_free.at, -1L);
+  CHECK_EQ(decode.at, -1L);
+  CHECK_EQ(same.at, -1L);
 }

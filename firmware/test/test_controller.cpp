@@ -309,6 +309,7 @@ TEST_CASE("controller: random requests never produce a target outside limits or 
   Rig r;
   int16_t prev[kJoints];
   bool have_prev = false;
+  test_util::FirstFail target_low, target_high, effort_range, effort_off, slew;
   for (int k = 0; k < 3000; ++k) {
     const uint32_t x = rng.next();
     switch (x % 16U) {
@@ -330,19 +331,25 @@ TEST_CASE("controller: random requests never produce a target outside limits or 
     const MotorCommand& c = r.motors.last;
     const bool active = c.mode == Mode::POSITION || c.mode == Mode::TWIN;
     for (uint8_t i = 0; i < kJoints; ++i) {
-      CHECK_GE(c.target_um[i], 1000);
-      CHECK_LE(c.target_um[i], 19000);
-      CHECK_LE(c.effort[i], 1000);
-      CHECK_GE(c.effort[i], -1000);
+      target_low.note(c.target_um[i] >= 1000, k, i);
+      target_high.note(c.target_um[i] <= 19000, k, i);
+      effort_range.note(c.effort[i] <= 1000 && c.effort[i] >= -1000, k, i);
       if (!active || (c.enabled & (1U << i)) == 0U) {
-        CHECK_EQ(c.effort[i], 0);
+        effort_off.note(c.effort[i] == 0, k, i);
       }
       if (have_prev && active) {
         const int32_t d = static_cast<int32_t>(c.target_um[i]) - prev[i];
-        CHECK_LE(d < 0 ? -d : d, 201);
+        slew.note((d < 0 ? -d : d) <= 201, k, i);
       }
       prev[i] = c.target_um[i];
     }
     have_prev = active;
   }
+  // The first failing step and joint, if any (-1: none).
+  CHECK_EQ(target_low.at, -1L);
+  CHECK_EQ(target_high.at, -1L);
+  CHECK_EQ(effort_range.at, -1L);
+  CHECK_EQ(effort_off.at, -1L);
+  CHECK_EQ(slew.at, -1L);
+  CHECK_EQ(slew.item, -1L);
 }

@@ -33,9 +33,11 @@ TEST_CASE("golden: every frame decodes to its fields and encodes to its bytes") 
     CHECK_EQ(f.seq, v.seq);
     const int n = reflect_unpack(f.id, f.payload, f.len, g_got);
     REQUIRE(n == static_cast<int>(v.n_values));
+    test_util::FirstFail values;
     for (size_t i = 0; i < v.n_values; ++i) {
-      CHECK_EQ(g_got[i], g_expect[i]);
+      values.note(g_got[i] == g_expect[i], static_cast<long>(v.id), static_cast<long>(i));
     }
+    CHECK_EQ(values.item, -1L);  // the first field value that differs
     uint8_t payload[kMaxPayload];
     const int len = reflect_pack(v.id, g_expect, v.n_values, payload);
     REQUIRE(len >= 0);

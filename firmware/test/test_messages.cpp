@@ -2,6 +2,7 @@
 #include "protocol/messages.gen.hpp"
 #include "protocol/reflect.gen.hpp"
 #include "protocol/wire.hpp"
+#include "test_util.hpp"
 
 using namespace tilde::proto;
 
@@ -62,10 +63,14 @@ TEST_CASE("payload sizes come from the schema and fit the frame") {
   CHECK_EQ(payload_size(msg_id::kSetTargets), 24);
   CHECK_EQ(payload_size(0xEE), -1);
   CHECK_EQ(payload_size(0x00), -1);
+  test_util::FirstFail fits, known;
   for (unsigned id = 0; id < 256U; ++id) {
-    CHECK_LE(payload_size(static_cast<uint8_t>(id)), static_cast<int>(kMaxPayload));
-    CHECK_EQ(payload_size(static_cast<uint8_t>(id)) < 0, value_count(static_cast<uint8_t>(id)) < 0);
+    const long i = static_cast<long>(id);
+    fits.note(payload_size(static_cast<uint8_t>(id)) <= static_cast<int>(kMaxPayload), i);
+    known.note((payload_size(static_cast<uint8_t>(id)) < 0) == (value_count(static_cast<uint8_t>(id)) < 0), i);
   }
+  CHECK_EQ(fits.at, -1L);  // the first id that breaks it
+  CHECK_EQ(known.at, -1L);
   CHECK_EQ(kMaxFrame, kHeaderSize + kMaxPayload + kCrcSize);
 }
 

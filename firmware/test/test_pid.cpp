@@ -49,9 +49,11 @@ TEST_CASE("pid: I ramps at KI x error per second") {
 
 TEST_CASE("pid: anti-windup keeps the integrator from charging while saturated") {
   Pid pid = make(400, 20000, 0);
+  test_util::FirstFail saturated;
   for (int k = 0; k < 5000; ++k) {
-    CHECK_EQ(pid.step(10000, 0), 1000);
+    saturated.note(pid.step(10000, 0) == 1000, k);
   }
+  CHECK_EQ(saturated.at, -1L);
   // The error reverses: the output must follow within a few steps, not unwind for seconds.
   int steps = 0;
   while (pid.step(0, 1000) > 0 && steps < 1000) {
@@ -73,12 +75,14 @@ TEST_CASE("pid: D acts on the measurement, not on target steps") {
 TEST_CASE("pid: extreme gains and errors never overflow or leave the limit") {
   Pid pid = make(100000, 100000, 100000, 0, 1000, 2500);
   test_util::Rng rng(17U);
+  test_util::FirstFail within;
   for (int k = 0; k < 2000; ++k) {
     const int16_t t = static_cast<int16_t>(static_cast<int32_t>(rng.next() % 40001U) - 20000);
     const int16_t x = static_cast<int16_t>(static_cast<int32_t>(rng.next() % 40001U) - 20000);
     const int16_t u = pid.step(t, x);
-    CHECK_LE(abs_i(u), 1000);
+    within.note(abs_i(u) <= 1000, k);
   }
+  CHECK_EQ(within.at, -1L);
 }
 
 TEST_CASE("pid: matches a floating-point reference within one permille") {

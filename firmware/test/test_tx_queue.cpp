@@ -1,5 +1,6 @@
 #include "check.hpp"
 #include "link/tx_queue.hpp"
+#include "test_util.hpp"
 
 using tilde::TxQueue;
 
@@ -46,17 +47,22 @@ TEST_CASE("tx queue with byte indices wraps at 256 and pops byte by byte") {
   uint8_t frame[100];
   uint8_t next = 0;
   uint8_t expect = 0;
+  test_util::FirstFail pushed, refused, order;
   for (int round = 0; round < 30; ++round) {
     for (uint8_t& b : frame) {
       b = next++;
     }
-    REQUIRE(q.push(frame, sizeof frame));
-    CHECK_FALSE(q.push(frame, 200));
+    pushed.note(q.push(frame, sizeof frame), round);
+    refused.note(!q.push(frame, 200), round);
+    long i = 0;
     while (!q.empty()) {
-      CHECK_EQ(q.pop(), expect);
+      order.note(q.pop() == expect, round, i++);
       ++expect;
     }
   }
+  CHECK_EQ(pushed.at, -1L);
+  CHECK_EQ(refused.at, -1L);
+  CHECK_EQ(order.at, -1L);
   CHECK_EQ(q.frames(), 30U);
   CHECK_EQ(q.dropped(), 30U);
 }

@@ -49,7 +49,7 @@ add_library(tilde_avr_test_base OBJECT
 
 function(_tilde_avr_test_options target)
   target_include_directories(${target} PRIVATE ${_include_common} ${_include_test})
-  target_compile_options(${target} PRIVATE ${TILDE_WARNINGS})
+  tilde_arch_flags(${target} avr)
   # GCC < 6 flags check.hpp's `static const bool tt_case_reg_N = add(...)` as an
   # unused variable (newer GCC does not). Drop this once check.hpp marks it
   # __attribute__((unused)); the native build still has -Wunused-variable.
@@ -85,5 +85,5 @@ endif()
 # sdk/tests/test_telehand_sim.py runs in the virtual TeleHand
 # (firmware/sim/telehand_sim) to check its UARTs, ADC, EEPROM and reset.
 add_executable(sim_probe sim_probe.cpp)
-target_compile_options(sim_probe PRIVATE ${TILDE_WARNINGS})
+tilde_arch_flags(sim_probe avr)
 tilde_avr_image(sim_probe)
