@@ -5,14 +5,14 @@
 cmake_minimum_required(VERSION 3.20)
 project(tilde C CXX)
 
+include(cmake/sources.cmake)
+# Warnings, the C++ dialect and each board's flags: firmware/build_flags.json, shared with PlatformIO.
+include(cmake/build_flags.cmake)
+
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
-set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_CXX_EXTENSIONS ${TILDE_CXX_EXTENSIONS})
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
-
-include(cmake/sources.cmake)
-
-set(TILDE_WARNINGS -Wall -Wextra -Werror -Wshadow -Wconversion -Wsign-conversion)
 
 if(NOT DEFINED TILDE_TARGET)
   set(TILDE_TARGET native)

@@ -8,7 +8,8 @@
 #                      TASK block_slide, cap_twist or shape_insert
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
 #   make golden        rewrite protocol/golden.json after a deliberate wire change
-# `make test` runs `make setup` first; system packages come from .ci/install-deps.
+# Every target runs `make setup` first, which installs the Debian packages the job lacks
+# (tools/system_deps.sh, through sudo when not root; TILDE_NO_INSTALL=1 only reports them).
 
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -18,12 +19,17 @@ JOBS ?= $(shell nproc)
 B ?= all
 BENCH_GROUPS := protocol telehand deltahand sdk policy world
 
-.PHONY: setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
+.PHONY: deps setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
         $(addprefix bench-,$(BENCH_GROUPS))
 
-setup: .venv/.stamp
+# The jobs that need no cross compilers (no M0 image, no fuzzer) install less.
+DEPS_JOB ?= test
+demo demo-sdk sim-boards eval: DEPS_JOB = demo
+deps:
+	@tools/system_deps.sh $(DEPS_JOB)
+
+setup: deps .venv/.stamp
 .venv/.stamp: requirements-dev.txt sdk/pyproject.toml policy/pyproject.toml
-	@tools/check_deps.sh
 	python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -r requirements-dev.txt
@@ -50,6 +56,7 @@ native: setup
 	cmake -S . -B $(NATIVE) -G Ninja -DCMAKE_BUILD_TYPE=Release > /dev/null
 	ninja -C $(NATIVE)
 	ctest --test-dir $(NATIVE) --output-on-failure
+	$(PY) tools/check_case_output.py $(NATIVE)/firmware/test/native/tilde_tests_pio_layout --max-kb 100
 
 avr: native
 	tools/run_avr_tests.sh --split
@@ -64,7 +71,7 @@ fuzz: setup
 
 # pytest uses the native helper library and the AVR images (the virtual TeleHand).
 pytest: native avr-images
-	TILDE_PROTO_HOST=$(CURDIR)/$(NATIVE)/firmware/test/native/libtilde_proto_host.so $(PY) -m pytest -q sdk/tests
+	TILDE_PROTO_HOST=$(CURDIR)/$(NATIVE)/firmware/test/native/libtilde_proto_host.so $(PY) -m pytest -q sdk/tests tools/tests
 
 # The policy package's tests (small configurations, CPU).
 policy-test: setup

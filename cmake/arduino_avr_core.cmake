@@ -49,11 +49,10 @@ target_compile_options(arduino_core_mega PRIVATE
 # with the LTO plugin too.
 target_link_options(arduino_core_mega INTERFACE -flto -fuse-linker-plugin)
 
-# tilde_arduino_sketch(<name> <sources>...): <name>.elf linked against the core,
-# with TILDE_WARNINGS on the sketch's own sources and the flash/RAM check.
+# tilde_arduino_sketch(<name> <sources>...): <name>.elf linked against the core, with
+# the flash/RAM check. The sketch's own flags come from tilde_board_flags (build_flags.cmake).
 function(tilde_arduino_sketch name)
   add_executable(${name} ${ARGN})
-  target_compile_options(${name} PRIVATE -flto ${TILDE_WARNINGS})
   target_link_libraries(${name} PRIVATE arduino_core_mega)
   tilde_avr_image(${name})
 endfunction()

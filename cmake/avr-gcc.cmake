@@ -25,10 +25,9 @@ find_program(TILDE_AVR_OBJCOPY avr-objcopy REQUIRED)
 # Compiler checks would try to link a hosted program; a static library is enough.
 set(CMAKE_TRY_COMPILE_TARGET_TYPE STATIC_LIBRARY)
 
-# -gdwarf-2: avr-gcc 5.4's plain -g emits stabs. -fno-tree-switch-conversion: GCC
-# turns switches into lookup tables (CSWTCH.*) in .rodata, which on AVR is copied
-# into the 8 KB of RAM; code costs flash instead.
-set(_tilde_avr_common "-mmcu=${TILDE_AVR_MCU} -DF_CPU=${TILDE_AVR_F_CPU} -Os -gdwarf-2 -ffunction-sections -fdata-sections -fno-tree-switch-conversion")
+# -gdwarf-2: avr-gcc 5.4's plain -g emits stabs. The TeleHand's own flags (-O2, LTO, no
+# switch tables in RAM) are in firmware/build_flags.json, shared with PlatformIO.
+set(_tilde_avr_common "-mmcu=${TILDE_AVR_MCU} -DF_CPU=${TILDE_AVR_F_CPU} -Os -gdwarf-2 -ffunction-sections -fdata-sections")
 set(CMAKE_C_FLAGS_INIT "${_tilde_avr_common}")
 set(CMAKE_ASM_FLAGS_INIT "${_tilde_avr_common}")
 set(CMAKE_CXX_FLAGS_INIT "${_tilde_avr_common} -fno-exceptions -fno-rtti -fno-threadsafe-statics -DDECIMAL_DIG=9")
