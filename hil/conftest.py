@@ -87,3 +87,9 @@ def deltahand_device(deltahand: DeltaHandRig) -> Iterator[Device]:
     with Device(deltahand.port, timeout=2.0, handshake=False) as dev:
         deltahand.call(dev.hello)
         yield dev
+
+
+@pytest.fixture(autouse=True)
+def _config_copies(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Configuration copies (written on every CONFIG_STORE SAVE) go to a temporary folder, not ~/.config."""
+    monkeypatch.setenv("TILDE_CONFIG_DIR", str(tmp_path_factory.mktemp("config-copies")))

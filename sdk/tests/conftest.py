@@ -59,3 +59,9 @@ def native() -> NativeCodec:
             stacklevel=1,
         )
     return codec
+
+
+@pytest.fixture(autouse=True)
+def _config_copies(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Configuration copies (written on every CONFIG_STORE SAVE) go to a temporary folder, not ~/.config."""
+    monkeypatch.setenv("TILDE_CONFIG_DIR", str(tmp_path_factory.mktemp("config-copies")))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import queue
 import random
 import threading
@@ -842,8 +843,18 @@ class Device:
         assert isinstance(v, m.ConfigValue)
         return v.value
 
-    def store_config(self, action: m.ConfigAction = m.ConfigAction.SAVE) -> None:
+    def store_config(self, action: m.ConfigAction = m.ConfigAction.SAVE, *, keep_copy: bool = True) -> None:
+        """CONFIG_STORE. After a SAVE, a host-side copy of the configuration is kept too
+        (tilde_sdk.config_copy: an upload erases what the board stores), unless `keep_copy`
+        is False or $TILDE_CONFIG_COPY is 0; a copy that cannot be written is logged, not raised."""
         self.command(m.ConfigStore(int(action)), timeout=max(self.timeout, 1.0))
+        if action == m.ConfigAction.SAVE and keep_copy and os.environ.get("TILDE_CONFIG_COPY", "1") != "0":
+            from .config_copy import save_copy
+
+            try:
+                log.info("%s: configuration copy kept in %s", self.port_name, save_copy(self))
+            except (OSError, TildeError) as e:
+                log.warning("%s: no host copy of the configuration kept: %s", self.port_name, e)
 
     def set_mode(self, mode: m.Mode) -> None:
         self.command(m.SetMode(int(mode)))

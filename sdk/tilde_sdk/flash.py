@@ -3,6 +3,12 @@
     plan = plan_flash(port="/dev/ttyACM0")     # the board on the port picks the env
     print(plan.shell())                         # what would run
     flash(plan)                                 # runs it; returns pio's exit status
+    flash_keeping_config(plan, ask=yes_or_no)   # the same, with the configuration kept (below)
+
+An upload erases what the Feather stores (bossac --erase), so flash_keeping_config()
+first keeps a host copy of the board's configuration (tilde_sdk.config_copy), then
+uploads, waits for the board, and when it comes back on defaults offers (`ask`) to
+write the copy back.
 
 The environments come from the project's platformio.ini (`telehand`: board
 megaatmega2560; `deltahand`: board adafruit_feather_m0); an env may be named by its
@@ -30,6 +36,7 @@ from .errors import TildeError
 from .sim.process import REPO_ROOT
 
 if TYPE_CHECKING:
+    from .device import Device
     from .discovery import BoardPort
 
 PIO_NAMES = ("pio", "platformio")
@@ -202,3 +209,79 @@ def flash(plan: FlashPlan, *, pio: str | None = None, run: Runner = subprocess.r
     """Runs the plan with the installed pio (PioNotFoundError if there is none); pio's exit status."""
     exe = find_pio(pio)
     return run([exe, *plan.command[1:]], check=False).returncode
+
+
+@dataclass(frozen=True)
+class FlashResult:
+    returncode: int
+    copy: Path | None  # the configuration copy kept before the upload
+    restored: tuple[str, ...] | None  # what restoring changed; None when nothing was written back
+    notes: tuple[str, ...]
+
+
+def _open(port: str) -> Device:
+    from .device import Device
+
+    return Device(port, retries=0, reconnect=False)
+
+
+def flash_keeping_config(
+    plan: FlashPlan,
+    *,
+    ask: Callable[[list[str]], bool],
+    pio: str | None = None,
+    run: Runner = subprocess.run,
+    wait_s: float = 30.0,
+    config_dir: str | Path | None = None,
+    open_device: Callable[[str], Device] = _open,
+) -> FlashResult:
+    """flash(), with the board's configuration copied before and (if `ask` agrees) restored after."""
+    from . import config_copy as cc
+
+    notes: list[str] = []
+    copy: Path | None = None
+    if plan.port is not None:
+        try:
+            with open_device(plan.port) as dev:
+                copy = cc.save_copy(dev, config_dir)
+            notes.append(f"configuration kept in {copy}")
+        except (TildeError, OSError) as e:
+            notes.append(f"no Tilde firmware answered on {plan.port} ({e}): no configuration to keep")
+    rc = flash(plan, pio=pio, run=run)
+    if rc != 0 or plan.port is None:
+        if plan.port is None:
+            notes.append("no port known: connect with `tilde config restore` to put a configuration back")
+        return FlashResult(rc, copy, None, tuple(notes))
+    back = _wait_for(plan.port, open_device, wait_s)
+    if back is None:
+        notes.append(f"the board did not answer on {plan.port} within {wait_s:g} s after the upload")
+        return FlashResult(rc, copy, None, tuple(notes))
+    with back as dev:
+        if not cc.needs_restore(dev):
+            notes.append("the board kept its stored configuration")
+            return FlashResult(rc, copy, None, tuple(notes))
+        found = cc.find_copy(dev, config_dir)
+        if found is None:
+            notes.append("the board runs on defaults and no copy of its configuration exists")
+            return FlashResult(rc, copy, None, tuple(notes))
+        lines = cc.differences(found, cc.read_values(dev))
+        if not lines or not ask(lines):
+            notes.append(f"not restored; later: tilde config restore {plan.port}")
+            return FlashResult(rc, copy, None, tuple(notes))
+        restored = cc.restore_copy(dev, found)
+        notes.append(f"restored {len(restored)} parameters from {found.path}")
+        return FlashResult(rc, copy, tuple(restored), tuple(notes))
+
+
+def _wait_for(port: str, open_device: Callable[[str], Device], wait_s: float) -> Device | None:
+    """The board on `port` once it answers again (a Feather re-enumerates after an upload)."""
+    import time
+
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            return open_device(port)
+        except (TildeError, OSError):
+            if time.monotonic() >= deadline:
+                return None
+            time.sleep(0.5)

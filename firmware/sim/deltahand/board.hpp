@@ -99,6 +99,7 @@ class Board final : public deltahand::Observer {
   const MotorChecker& checker() const { return checker_; }
   const SimI2cBus& bus() const { return bus_; }
   const FileStorage& storage() const { return storage_; }
+  FileStorage& storage() { return storage_; }
   uint64_t adc_conversions() const;
 
   struct Counters {

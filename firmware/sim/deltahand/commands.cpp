@@ -94,7 +94,7 @@ const char* app_mode_name(proto::Mode m) {
 constexpr const char* kHelp =
     "ok run <us> | time | pos | wiper | drive | block <j> <um> | unblock <j> | load <j> <per_s> [<rest_um>] | "
     "place <j> <um> | pot open <j> [<mv>] | pot ok <j> | adc absent|present <chip> | "
-    "motor absent|present <board> | reset | stats | help | quit";
+    "motor absent|present <board> | reset | upload | stats | help | quit";
 
 }  // namespace
 
@@ -265,6 +265,13 @@ bool Harness::handle(ControlChannel::Client& c, const std::string& line) {
     b.power_on();
     ++resets_;
     reply(ok_time());
+  } else if (cmd == "upload" && a.size() == 1) {
+    // A firmware upload as PlatformIO runs bossac (--erase): the stored rows erased, then a reset.
+    trace_.line(b.now_ns(), "upload: storage erased, reset");
+    const bool erased = b.storage().erase();
+    b.power_on();
+    ++resets_;
+    reply(erased ? ok_time() : "err storage file not written");
   } else if (cmd == "stats" && a.size() == 1) {
     reply(stats_line());
   } else if (cmd == "help") {
@@ -273,7 +280,7 @@ bool Harness::handle(ControlChannel::Client& c, const std::string& line) {
     reply("ok");
     quit_ = true;
     return true;  // nothing after it is handled
-  } else if (cmd == "time" || cmd == "pos" || cmd == "wiper" || cmd == "drive" || cmd == "reset" || cmd == "stats" || cmd == "quit") {
+  } else if (cmd == "time" || cmd == "pos" || cmd == "wiper" || cmd == "drive" || cmd == "reset" || cmd == "upload" || cmd == "stats" || cmd == "quit") {
     reply("err usage: " + cmd + " (no arguments)");
   } else {
     reply("err unknown command '" + cmd + "' (try help)");

@@ -5,6 +5,7 @@
 #include <string.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <stdexcept>
 #include <utility>
 
@@ -41,6 +42,12 @@ bool FileStorage::write(uint16_t addr, const uint8_t* data, size_t n) {
     return false;
   }
   memcpy(image_.data() + addr, data, n);
+  ++writes_;
+  return save();
+}
+
+bool FileStorage::erase() {
+  std::fill(image_.begin(), image_.end(), static_cast<uint8_t>(0xFF));
   ++writes_;
   return save();
 }

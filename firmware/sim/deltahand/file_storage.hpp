@@ -25,6 +25,9 @@ class FileStorage final : public Storage {
 
   bool read(uint16_t addr, uint8_t* data, size_t n) override;
   bool write(uint16_t addr, const uint8_t* data, size_t n) override;
+  // Every byte back to 0xFF (and the file rewritten): what bossac --erase does to the
+  // Feather's flash rows on an upload.
+  bool erase();
 
   const std::string& path() const { return path_; }
   uint64_t writes() const { return writes_; }

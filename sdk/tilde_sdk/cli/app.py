@@ -7,10 +7,10 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import TildeError
-from . import boards, calibrate, dataset, flash, fuzz, monitor, plot, record, replay, sim, teleop
+from . import boards, calibrate, config, dataset, flash, fuzz, monitor, plot, record, replay, sim, teleop
 from .common import Ui
 
-COMMANDS = (boards, monitor, calibrate, teleop, record, replay, plot, dataset, sim, fuzz, flash)
+COMMANDS = (boards, monitor, calibrate, config, teleop, record, replay, plot, dataset, sim, fuzz, flash)
 
 # Exit codes: 0 ok, 1 the operation failed, 2 bad usage, 3 a needed package is missing, 130 Ctrl-C.
 EXIT_FAILED, EXIT_USAGE, EXIT_MISSING, EXIT_INTERRUPTED = 1, 2, 3, 130

@@ -199,6 +199,11 @@ class VirtualDeltaHand(SimProcess):
         """Power-cycle the board (storage kept, actuators stay where they are); return the time."""
         return super().reset()
 
+    def upload(self) -> int:
+        """A firmware upload as PlatformIO runs bossac (--erase): the stored configuration is
+        erased and the board resets; return the time."""
+        return int(self.command("upload").split()[1])
+
     def stats(self) -> DeltaHandSimStats:
         return DeltaHandSimStats.parse(self.command("stats"))
 
