@@ -122,7 +122,7 @@ demo: setup sim-boards
 	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo
 
 demo-sdk: native avr-images
-	$(PY) -m tilde_sdk.demo
+	$(PY) -m tilde_sdk.tools.demo
 
 STUDY ?= all
 TASK ?= block_slide

@@ -39,7 +39,7 @@ sys.path.insert(0, str(ROOT))
 
 from hil import deltahand_scenarios as sc  # noqa: E402
 from hil.deltahand_rig import DeltaHandRig  # noqa: E402
-from tilde_sdk.device import Device  # noqa: E402
+from tilde_sdk.link.device import Device  # noqa: E402
 from tilde_sdk.protocol import StreamDecoder  # noqa: E402
 from tilde_sdk.protocol import messages as m  # noqa: E402
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand  # noqa: E402

@@ -103,7 +103,7 @@ def bench_runner(seconds: float) -> None:
     from tilde_policy.config.configuration_data import DataConfig
     from tilde_policy.data import Normalizer
     from tilde_policy.runner import LoadedPolicy, PolicyRunner, RunnerConfig
-    from tilde_sdk.deltahand import DeltaHand
+    from tilde_sdk.clients.deltahand import DeltaHand
     from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
     from tilde_sdk.sim.hand_camera import hand_camera
 

@@ -48,8 +48,9 @@ ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ROOT / "bench" / "frame_source.py"
 
 from tilde_sdk.camera import SyntheticCamera, pattern  # noqa: E402
-from tilde_sdk.deltahand import DeltaHand  # noqa: E402
-from tilde_sdk.device import Device  # noqa: E402
+from tilde_sdk.clients.deltahand import DeltaHand  # noqa: E402
+from tilde_sdk.clients.telehand import TeleHand  # noqa: E402
+from tilde_sdk.link.device import Device  # noqa: E402
 from tilde_sdk.protocol import messages as m  # noqa: E402
 from tilde_sdk.recorder import (  # noqa: E402
     RecordingSession,
@@ -62,7 +63,6 @@ from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand  # noqa: E402
 from tilde_sdk.sim.rig import ScriptedOperator, sine_pose  # noqa: E402
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand  # noqa: E402
 from tilde_sdk.sim.wall_trace import read_wall_map, uart_frames  # noqa: E402
-from tilde_sdk.telehand import TeleHand  # noqa: E402
 from tilde_sdk.twin import Forwarded, Relay  # noqa: E402
 
 

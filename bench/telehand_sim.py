@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import StreamDecoder
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.telehand_sim import SLIDER_PINS, VirtualTeleHand

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand
 

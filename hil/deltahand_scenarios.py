@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import messages as m
 
 from .deltahand_rig import DeltaHandRig

@@ -9,8 +9,8 @@ import random
 import pytest
 from cobs import cobs
 
-from tilde_sdk.device import Device
 from tilde_sdk.errors import NackError
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import encode
 from tilde_sdk.protocol import messages as m
 

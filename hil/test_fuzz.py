@@ -10,8 +10,8 @@ fingers move. It goes back to IDLE afterwards."""
 
 from __future__ import annotations
 
-from tilde_sdk.device import Device
-from tilde_sdk.fuzz import EXPECT, FuzzReport, run_fuzz
+from tilde_sdk.link.device import Device
+from tilde_sdk.tools.fuzz import EXPECT, FuzzReport, run_fuzz
 
 from .conftest import TeleHandRig
 from .deltahand_rig import DeltaHandRig

@@ -8,7 +8,7 @@ import random
 import pytest
 from cobs import cobs
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import StreamDecoder, encode
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.telehand_sim import SLIDER_PINS, SUPPLY_MV

@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand

@@ -37,14 +37,14 @@ from tilde_policy.dagger import (
 from tilde_policy.runner import infer_actions, load_policy
 from tilde_policy.runner.observation import Observation
 from tilde_sdk.camera import Camera
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.dataset import ReplayBuffer
-from tilde_sdk.deltahand import DeltaHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import ACTIONS, JOINT_STATE, SLIDERS, EpisodeKey, QueueKeys, list_episodes, load_episode
 from tilde_sdk.recorder.desired import resolve_source
 from tilde_sdk.sim.hand_camera import hand_camera
 from tilde_sdk.sim.rig import VirtualRig
-from tilde_sdk.telehand import TeleHand
 from tilde_sdk.twin import TwinMode
 
 torch.set_num_threads(1)
@@ -394,7 +394,7 @@ class _FakeTele:
         self.mm = 10.0
 
     def latest_received(self, _kind: type) -> Any:
-        from tilde_sdk.device import Received
+        from tilde_sdk.link.device import Received
 
         um = tuple([10000] * 11 + [round(self.mm * 1000)])
         return Received(time.monotonic(), 0, m.Sliders(joint_um=um))

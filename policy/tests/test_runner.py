@@ -32,7 +32,7 @@ from tilde_policy.runner import (
     policy_input,
 )
 from tilde_policy.train import train
-from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 

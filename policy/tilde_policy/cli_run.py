@@ -19,8 +19,8 @@ from rich.console import Console
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.runner import PolicyRunner, RunResult, load_policy
 from tilde_sdk.camera import Camera, open_camera
-from tilde_sdk.deltahand import DeltaHand
-from tilde_sdk.discovery import open_board
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.link.open_board import open_board
 from tilde_sdk.sim.hand_camera import hand_camera
 
 

@@ -47,18 +47,18 @@ from tilde_policy.models import make_policy
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
 from tilde_policy.train import seed_everything, train
 from tilde_sdk.camera import Camera
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.dataset import BuildConfig, ReplayBuffer, build_replay_buffer
-from tilde_sdk.deltahand import DeltaHand
-from tilde_sdk.plot import from_recording, make_episode_plots
+from tilde_sdk.paths import REPO_ROOT
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus, load_episode
 from tilde_sdk.recorder.keys import EpisodeKey, QueueKeys
 from tilde_sdk.sim import VirtualDeltaHand
-from tilde_sdk.sim.process import REPO_ROOT
 from tilde_sdk.sim.rig import VirtualRig
 from tilde_sdk.sim.world import BlockSlide, World, hand_camera
 from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
-from tilde_sdk.telehand import TeleHand
+from tilde_sdk.tools.plot import from_recording, make_episode_plots
 from tilde_sdk.twin import engage
 
 F64 = npt.NDArray[np.float64]

@@ -6,10 +6,10 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Iterator
 
-from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.rig import VirtualRig
-from tilde_sdk.telehand import TeleHand
 
 Boards = tuple[VirtualRig, TeleHand, DeltaHand]
 

@@ -11,10 +11,17 @@ from pathlib import Path
 
 import pytest
 
-from tilde_sdk.calibration import CalibrationError, CalibrationSession, calibration_path, load_saved, restore, uid_hex
+from tilde_sdk.clients.calibration import (
+    CalibrationError,
+    CalibrationSession,
+    calibration_path,
+    load_saved,
+    restore,
+    uid_hex,
+)
+from tilde_sdk.clients.telehand import Calibration, TeleHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.telehand_sim import SLIDER_PINS, VirtualTeleHand, slider_mm_to_mv
-from tilde_sdk.telehand import Calibration, TeleHand
 
 N = 12
 LO = [2.0, 3.0, 1.0, 4.0, 2.5, 0.5, 3.5, 1.5, 2.0, 3.0, 1.0, 2.0]  # mm of slider travel

@@ -23,11 +23,11 @@ import pytest
 
 from tilde_sdk.cli import main
 from tilde_sdk.cli.render import info_table
-from tilde_sdk.device import Device
-from tilde_sdk.monitor import BoardInfo, Monitor, connect
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import VirtualDeltaHand, VirtualTeleHand
 from tilde_sdk.sim.rig import VirtualRig, sine_pose
+from tilde_sdk.tools.monitor import BoardInfo, Monitor, connect
 
 REPO = Path(__file__).resolve().parents[2]
 COMMANDS = ("list", "info", "monitor", "calibrate", "teleop", "record", "replay", "plot", "dataset", "sim", "fuzz",
@@ -142,9 +142,9 @@ def test_monitor_names_faults_with_their_reasons(registry: Path) -> None:
 def test_errors_become_exit_codes(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
     rc, _, err = run(capsys, "info", "/dev/no-such-port")
     assert rc == 1 and "error:" in err and "/dev/no-such-port" in err
-    monkeypatch.setitem(sys.modules, "tilde_sdk.fuzz", None)  # as if the library were not installed
+    monkeypatch.setitem(sys.modules, "tilde_sdk.tools.fuzz", None)  # as if the library were not installed
     rc, _, err = run(capsys, "fuzz", "/dev/no-such-port")
-    assert rc == 3 and "tilde fuzz" in err and "tilde_sdk.fuzz" in err
+    assert rc == 3 and "tilde fuzz" in err and "tilde_sdk.tools.fuzz" in err
 
 
 def test_sim_prints_ports_that_answer_and_stops_on_ctrl_c(tmp_path: Path) -> None:
@@ -224,7 +224,7 @@ def test_teleop_record_plot_and_dataset_on_the_virtual_rig(capsys: pytest.Captur
 
 
 def test_plot_of_an_npz_episode(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    from tilde_sdk.plot import EpisodeArrays
+    from tilde_sdk.tools.plot import EpisodeArrays
 
     t = np.linspace(0.0, 2.0, 300)
     desired = 10.0 + np.sin(t)[:, None] * np.ones(12)
@@ -245,7 +245,7 @@ def test_fuzz_reports_and_its_verdict_is_the_exit_code(capsys: pytest.CaptureFix
 def test_calibrate_sweep_is_stored(
     capsys: pytest.CaptureFixture[str], registry: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from tilde_sdk.calibration import CalibrationSession
+    from tilde_sdk.clients.calibration import CalibrationSession
 
     with VirtualRig(wired=False) as rig:
         rig.operator.set_joints_mm([0.0] * 12)  # parked at the 0 mm ends

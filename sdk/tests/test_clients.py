@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from rig_poses import Boards, hand_at, tele_at
 
-from tilde_sdk.deltahand import DeltaHand, Limits, WrongBoardError
+from tilde_sdk.clients.deltahand import DeltaHand, Limits, WrongBoardError
+from tilde_sdk.clients.telehand import Calibration, TeleHand
 from tilde_sdk.errors import NackError
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.rig import SLIDER_OF_JOINT, VirtualRig
-from tilde_sdk.telehand import Calibration, TeleHand
 
 POSE = [8.0, 12.0, 10.0, 11.0, 9.0, 13.0, 10.5, 7.5, 12.5, 9.5, 11.5, 8.5]
 DEFAULT_LIMITS = Limits((1.0,) * 12, (19.0,) * 12, 50.0)

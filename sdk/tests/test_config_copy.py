@@ -15,12 +15,12 @@ from typing import Any
 
 import pytest
 
-from tilde_sdk import config_copy as cc
-from tilde_sdk.device import Device
-from tilde_sdk.flash import FlashPlan, flash_keeping_config, read_envs
+from tilde_sdk.clients.telehand import TeleHand
+from tilde_sdk.link import config_copy as cc
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import VirtualDeltaHand, VirtualTeleHand
-from tilde_sdk.telehand import TeleHand
+from tilde_sdk.tools.flash import FlashPlan, flash_keeping_config, read_envs
 
 REPO = Path(__file__).resolve().parents[2]
 KP = m.PARAMS[int(m.ParamId.KP)].default_for(0)

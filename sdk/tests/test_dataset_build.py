@@ -21,7 +21,7 @@ import zarr
 from test_recorder import FakeCamera, read_stripes, stripes
 
 from tilde_sdk.dataset import BuildConfig, ReplayBuffer, build_replay_buffer, hold_indices, tick_times
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.recorder import ACTIONS, JOINT_STATE, SLIDERS, RecordingSession, SessionConfig, load_episode
 from tilde_sdk.recorder.episode_format import DATASET_FILE, FRAME_HEADER, META_FILE, camera_stream, episode_name
 from tilde_sdk.recorder.records import RecordFile, write_json_atomic

@@ -18,7 +18,7 @@ from typing import Any
 
 import pytest
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import PROTOCOL_VERSION, SCHEMA_HASH, Message, StreamDecoder, encode
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import SimError, VirtualDeltaHand, find_deltahand_binary

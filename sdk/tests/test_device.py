@@ -9,9 +9,9 @@ from collections.abc import Iterator
 import pytest
 from pty_board import PtyBoard
 
-from tilde_sdk.clock import ClockSync
-from tilde_sdk.device import Device
 from tilde_sdk.errors import DeviceTimeoutError, DisconnectedError, NackError, ProtocolMismatchError
+from tilde_sdk.link.clock import ClockSync
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 

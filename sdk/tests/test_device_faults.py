@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 from pty_board import PtyBoard
 
-from tilde_sdk.device import Device, Received
 from tilde_sdk.errors import DisconnectedError, FaultError, NackError, WriteTimeoutError
+from tilde_sdk.link.device import Device, Received
 from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import VirtualDeltaHand, find_deltahand_binary

@@ -12,12 +12,14 @@ from pathlib import Path
 
 import pytest
 
-from tilde_sdk import discovery
-from tilde_sdk.device import Device
-from tilde_sdk.discovery import find_boards, open_board, resolve, resolve_board
 from tilde_sdk.errors import AmbiguousBoardError, BoardNotFoundError, PortOpenError
+from tilde_sdk.link import discovery
+from tilde_sdk.link import virtual_boards as registry
+from tilde_sdk.link.device import Device
+from tilde_sdk.link.discovery import find_boards, resolve, resolve_board
+from tilde_sdk.link.open_board import open_board
 from tilde_sdk.protocol import messages as m
-from tilde_sdk.sim import VirtualDeltaHand, VirtualTeleHand, find_binary, find_deltahand_binary, find_elf, registry
+from tilde_sdk.sim import VirtualDeltaHand, VirtualTeleHand, find_binary, find_deltahand_binary, find_elf
 
 
 @dataclass

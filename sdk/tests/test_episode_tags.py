@@ -11,7 +11,7 @@ import zarr
 
 from tilde_sdk.dataset import BuildConfig, build_replay_buffer
 from tilde_sdk.dataset.build import episode_tags
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.recorder import EpisodeRecorder, EpisodeSettings, EpisodeSources, load_episode
 from tilde_sdk.recorder.episode_format import episode_name
 from tilde_sdk.sim import VirtualDeltaHand

@@ -1,4 +1,4 @@
-"""`tilde flash` and tilde_sdk.flash: the pio command, board detection, a missing pio."""
+"""`tilde flash` and tilde_sdk.tools.flash: the pio command, board detection, a missing pio."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 
 from tilde_sdk.cli import main
-from tilde_sdk.discovery import BoardPort
-from tilde_sdk.flash import FlashError, PioNotFoundError, find_pio, plan_flash, read_envs
+from tilde_sdk.link.discovery import BoardPort
 from tilde_sdk.sim import VirtualDeltaHand
+from tilde_sdk.tools.flash import FlashError, PioNotFoundError, find_pio, plan_flash, read_envs
 
 REPO = Path(__file__).resolve().parents[2]
 FEATHER = BoardPort(

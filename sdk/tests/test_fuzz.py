@@ -1,4 +1,4 @@
-"""The fuzz suite (tilde_sdk.fuzz): its generator, and short runs against the virtual
+"""The fuzz suite (tilde_sdk.tools.fuzz): its generator, and short runs against the virtual
 DeltaHand (realtime) and the virtual TeleHand (fast). A run passes only if the board
 kept its stream rate, answered every PING, never reported a target outside its limits
 and its STATS counters moved exactly as the model of the bytes sent says."""
@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from native_codec import NativeCodec
 
-from tilde_sdk.device import Device
-from tilde_sdk.fuzz import COUNTERS, EXPECT, FuzzReport, _judge, classify, generate, run_fuzz
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import StreamDecoder
 from tilde_sdk.sim import VirtualDeltaHand, VirtualTeleHand, find_binary, find_deltahand_binary, find_elf
+from tilde_sdk.tools.fuzz import COUNTERS, EXPECT, FuzzReport, _judge, classify, generate, run_fuzz
 
 
 @pytest.fixture(autouse=True)

@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import pytest
 from rig_poses import Boards, hand_at, rig_boards
 
-from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.twin import Handover, HandoverTimeout, HandoverUpdate, Relay
 

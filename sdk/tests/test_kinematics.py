@@ -11,8 +11,8 @@ import numpy.typing as npt
 import pytest
 
 from tilde_sdk.errors import TildeError
-from tilde_sdk.geometry import HandGeometry
-from tilde_sdk.kinematics import FingerKinematics, HandKinematics, UnreachableError
+from tilde_sdk.hand.geometry import HandGeometry
+from tilde_sdk.hand.kinematics import FingerKinematics, HandKinematics, UnreachableError
 from tilde_sdk.protocol import messages as m
 
 F64 = npt.NDArray[np.float64]

@@ -1,4 +1,4 @@
-"""Episode plots and the mapping error (tilde_sdk.plot), on synthetic data with known answers."""
+"""Episode plots and the mapping error (tilde_sdk.tools.plot), on synthetic data with known answers."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from tilde_sdk.plot import EpisodeArrays, from_recording, load_episode, make_episode_plots, mapping_error
 from tilde_sdk.recorder.episode_format import ACTIONS, JOINT_STATE, SLIDERS
 from tilde_sdk.recorder.reader import Episode
+from tilde_sdk.tools.plot import EpisodeArrays, from_recording, load_episode, make_episode_plots, mapping_error
 
 F64 = npt.NDArray[np.float64]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

@@ -21,7 +21,7 @@ import numpy.typing as npt
 import pytest
 from pty_board import PtyBoard
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import (

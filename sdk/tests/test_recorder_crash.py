@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 from test_recorder import FakeCamera, read_stripes
 
-from tilde_sdk.device import Device
+from tilde_sdk.link.device import Device
 from tilde_sdk.recorder import (
     JOINT_STATE,
     RecordingSession,

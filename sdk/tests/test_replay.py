@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 
-from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import EpisodeRecorder, EpisodeSettings, EpisodeSources, load_episode
 from tilde_sdk.recorder.desired import desired_targets
-from tilde_sdk.replay import ReplayProgress, replay
 from tilde_sdk.sim import VirtualDeltaHand
+from tilde_sdk.tools.replay import ReplayProgress, replay
 
 
 def _record(folder: Path, seconds: float) -> Path:

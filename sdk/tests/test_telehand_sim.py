@@ -24,8 +24,8 @@ from typing import Any
 
 import pytest
 
+from tilde_sdk.paths import REPO_ROOT
 from tilde_sdk.sim import SimError, VirtualTeleHand, find_binary
-from tilde_sdk.sim.process import REPO_ROOT
 
 PROBE_ENV = "TILDE_SIM_PROBE_ELF"
 DEFAULT_PROBE = REPO_ROOT / "build" / "avr" / "firmware" / "test" / "targets" / "avr" / "sim_probe.elf"

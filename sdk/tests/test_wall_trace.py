@@ -11,13 +11,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tilde_sdk.deltahand import DeltaHand
-from tilde_sdk.device import Received
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.clients.telehand import TeleHand
+from tilde_sdk.link.device import Received
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand
 from tilde_sdk.sim.wall_trace import WallMap, read_wall_map, uart_frames
-from tilde_sdk.telehand import TeleHand
 
 
 def check_slices(wm: WallMap) -> None:

@@ -15,8 +15,8 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco's first import, which picks the GL backend
 mujoco = pytest.importorskip("mujoco")
 
-from tilde_sdk.deltahand import DeltaHand  # noqa: E402
-from tilde_sdk.kinematics import HandKinematics  # noqa: E402
+from tilde_sdk.clients.deltahand import DeltaHand  # noqa: E402
+from tilde_sdk.hand.kinematics import HandKinematics  # noqa: E402
 from tilde_sdk.protocol import messages as m  # noqa: E402
 from tilde_sdk.sim import VirtualDeltaHand, find_deltahand_binary  # noqa: E402
 from tilde_sdk.sim.world import (  # noqa: E402
@@ -77,7 +77,7 @@ def test_held_out_objects_differ_from_training_ones() -> None:
 
 
 def test_geometry_comes_from_hand_geometry() -> None:
-    from tilde_sdk.geometry import HandGeometry
+    from tilde_sdk.hand.geometry import HandGeometry
 
     kin = HandKinematics(HandGeometry(finger_radius_mm=34.0, leg_length_mm=45.0))
     w = World(kinematics=kin)

@@ -11,13 +11,14 @@ Recording (`tilde_sdk.recorder`), cameras (`tilde_sdk.camera`), datasets
 are imported from their modules.
 """
 
-from .deltahand import DeltaHand, FaultReport, Gains, Limits, WrongBoardError
-from .device import Device
-from .discovery import find_boards, open_board
+from .clients.deltahand import DeltaHand, FaultReport, Gains, Limits, WrongBoardError
+from .clients.telehand import Calibration, TeleHand
 from .errors import DeviceTimeoutError, DisconnectedError, NackError, ProtocolMismatchError, TildeError
-from .geometry import HandGeometry
-from .kinematics import HandKinematics, UnreachableError
-from .telehand import Calibration, TeleHand
+from .hand.geometry import HandGeometry
+from .hand.kinematics import HandKinematics, UnreachableError
+from .link.device import Device
+from .link.discovery import find_boards
+from .link.open_board import open_board
 from .twin import EngageRefused, Handover, Relay, engage
 
 __version__ = "0.1.0"

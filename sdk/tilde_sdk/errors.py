@@ -86,7 +86,7 @@ class PortOpenError(TildeError, serial.SerialException):  # type: ignore[misc]  
         elif "busy" in low or "errno 16" in low:
             hint = " (another program has it open: close the serial monitor)"
         elif "no such file" in low or "errno 2" in low:
-            hint = " (no such device: is the board plugged in? `tilde_sdk.discovery.find_boards()` lists ports)"
+            hint = " (no such device: is the board plugged in? `tilde_sdk.link.discovery.find_boards()` lists ports)"
         elif "connection refused" in low:
             hint = " (nothing listens there: is the simulator running?)"
         super().__init__(f"cannot open {port}: {text}{hint}")

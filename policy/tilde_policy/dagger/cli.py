@@ -29,10 +29,10 @@ from tilde_policy.dagger.display import status_view
 from tilde_policy.dagger.session import DaggerConfig, DaggerSession, DaggerStatus
 from tilde_policy.dagger.triggers import AnyTrigger, GestureTrigger, KeyTrigger, Trigger
 from tilde_policy.runner import load_policy
-from tilde_sdk.deltahand import DeltaHand
-from tilde_sdk.discovery import open_board
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.clients.telehand import TeleHand
+from tilde_sdk.link.open_board import open_board
 from tilde_sdk.recorder import TerminalKeys
-from tilde_sdk.telehand import TeleHand
 
 
 def add_dagger_parser(sub: Any) -> None:

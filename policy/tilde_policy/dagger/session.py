@@ -45,7 +45,8 @@ import numpy.typing as npt
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.dagger.triggers import DaggerEvent, Phase, Trigger
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, RunResult
-from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.errors import DisconnectedError, TildeError
 from tilde_sdk.recorder import EpisodeRecorder, EpisodeSettings, EpisodeSources, WriterConfig, discard_episode
 from tilde_sdk.recorder.episode_format import (
@@ -60,7 +61,6 @@ from tilde_sdk.recorder.metadata import board_meta, manifest
 from tilde_sdk.recorder.records import write_json_atomic
 from tilde_sdk.recorder.session import DisconnectWatch, open_root
 from tilde_sdk.recorder.sources import FrameLike
-from tilde_sdk.telehand import TeleHand
 from tilde_sdk.twin import (
     Engaged,
     EngageRefused,

@@ -21,9 +21,9 @@ import enum
 import time
 from typing import Literal, Protocol
 
+from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder.keys import EpisodeKey, KeySource
-from tilde_sdk.telehand import TeleHand
 
 Phase = Literal["policy", "handover", "correction"]
 

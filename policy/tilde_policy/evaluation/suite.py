@@ -40,7 +40,7 @@ from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig, train_policy
 from tilde_sdk.dataset import ReplayBuffer, write_replay_buffer
-from tilde_sdk.sim.process import REPO_ROOT
+from tilde_sdk.paths import REPO_ROOT
 from tilde_sdk.sim.world import ObjectSpec, World
 
 F64 = npt.NDArray[np.float64]

@@ -15,8 +15,8 @@ import torch
 from tilde_policy.data.augment import center_crop
 from tilde_policy.data.dataset import STATE_KEY
 from tilde_policy.runner.loaded import LoadedPolicy
+from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.dataset import resize_frame
-from tilde_sdk.deltahand import DeltaHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder.sources import FrameLike
 

@@ -31,7 +31,7 @@ from tilde_policy.runner.inference import InferenceWorker
 from tilde_policy.runner.loaded import LoadedPolicy
 from tilde_policy.runner.observation import LatestFrames, Observation, Stale, take_observation
 from tilde_policy.runner.stats import RunStats, percentile_ms
-from tilde_sdk.deltahand import DeltaHand
+from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.errors import TildeError
 
 OnSend = Callable[[npt.NDArray[np.float64], float], None]  # (targets mm after clipping, host time)

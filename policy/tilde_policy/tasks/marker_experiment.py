@@ -34,8 +34,8 @@ from tilde_policy.tasks.marker_reach import (
     reset_hand,
 )
 from tilde_policy.train import seed_everything, train
+from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.dataset import BuildConfig, build_replay_buffer
-from tilde_sdk.deltahand import DeltaHand
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 
 CAMERA = "in_hand"

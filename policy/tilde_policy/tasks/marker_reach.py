@@ -24,8 +24,8 @@ import numpy as np
 import numpy.typing as npt
 
 from tilde_sdk.camera import Camera, SyntheticCamera
-from tilde_sdk.deltahand import DeltaHand
-from tilde_sdk.kinematics import HandKinematics
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.hand.kinematics import HandKinematics
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus
 from tilde_sdk.sim.hand_camera import render_fingertips

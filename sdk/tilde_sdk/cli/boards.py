@@ -17,7 +17,7 @@ def register(sub: Subparsers) -> None:
 
 
 def _list(args: argparse.Namespace, ui: Ui) -> int:
-    from ..discovery import find_boards
+    from ..link.discovery import find_boards
 
     boards = find_boards(include_unknown=args.all)
     rows = [
@@ -31,7 +31,7 @@ def _list(args: argparse.Namespace, ui: Ui) -> int:
 
 
 def _info(args: argparse.Namespace, ui: Ui) -> int:
-    from ..monitor import read_info
+    from ..tools.monitor import read_info
 
     info = read_info(args.port, timeout=args.timeout)
     ui.out.print(info_table(info))

@@ -15,8 +15,8 @@ from .common import Subparsers, Ui, add_command
 from .render import table
 
 if TYPE_CHECKING:
-    from ..calibration import SliderRow
-    from ..telehand import Calibration
+    from ..clients.calibration import SliderRow
+    from ..clients.telehand import Calibration
 
 
 def register(sub: Subparsers) -> None:
@@ -61,9 +61,9 @@ def _cal_table(cal: Calibration) -> Table:
 
 
 def _calibrate(args: argparse.Namespace, ui: Ui) -> int:
-    from ..calibration import CalibrationSession, restore
-    from ..discovery import open_board
-    from ..telehand import TeleHand
+    from ..clients.calibration import CalibrationSession, restore
+    from ..clients.telehand import TeleHand
+    from ..link.open_board import open_board
 
     tele = open_board(args.port, TeleHand)
     with tele:

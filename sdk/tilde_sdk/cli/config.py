@@ -37,8 +37,8 @@ def confirm(lines: list[str], ui: Ui, question: str) -> bool:
 
 
 def _config(args: argparse.Namespace, ui: Ui) -> int:
-    from .. import config_copy as cc
-    from ..discovery import open_board
+    from ..link import config_copy as cc
+    from ..link.open_board import open_board
 
     with open_board(args.port) as dev:
         if args.action == "save":

@@ -33,7 +33,7 @@ def register(sub: Subparsers) -> None:
 
 
 def _flash(args: argparse.Namespace, ui: Ui) -> int:
-    from ..flash import find_pio, flash_keeping_config, plan_flash
+    from ..tools.flash import find_pio, flash_keeping_config, plan_flash
     from .config import confirm
 
     plan = plan_flash(args.env, args.port, project=args.project_dir, pio=args.pio or "pio")

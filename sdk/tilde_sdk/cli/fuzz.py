@@ -25,8 +25,8 @@ def register(sub: Subparsers) -> None:
 
 
 def _fuzz(args: argparse.Namespace, ui: Ui) -> int:
-    from ..discovery import open_board
-    from ..fuzz import run_fuzz
+    from ..link.open_board import open_board
+    from ..tools.fuzz import run_fuzz
 
     with open_board(args.port) as dev, ui.err.status(f"fuzzing {args.port} ...") as status:
         report = run_fuzz(

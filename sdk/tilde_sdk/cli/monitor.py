@@ -18,7 +18,7 @@ def register(sub: Subparsers) -> None:
 
 
 def _monitor(args: argparse.Namespace, ui: Ui) -> int:
-    from ..monitor import Monitor, connect
+    from ..tools.monitor import Monitor, connect
 
     with connect(args.port) as dev:
         mon = Monitor(dev, board_stats=not args.no_board_stats)

@@ -33,7 +33,7 @@ def register(sub: Subparsers) -> None:
 
 
 def _plot(args: argparse.Namespace, ui: Ui) -> int:
-    from ..plot import load_episode, make_episode_plots
+    from ..tools.plot import load_episode, make_episode_plots
 
     report = make_episode_plots(load_episode(args.episode, args.desired), args.out, latency_s=args.latency_ms / 1000.0)
     ui.out.print(kv_table("figures", [(k, str(v)) for k, v in report.figures.items()]))

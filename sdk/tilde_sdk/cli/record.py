@@ -54,10 +54,10 @@ def _camera(text: str) -> tuple[str, str]:
 
 def _record(args: argparse.Namespace, ui: Ui) -> int:
     from ..camera import open_camera
-    from ..deltahand import DeltaHand
-    from ..discovery import open_board
+    from ..clients.deltahand import DeltaHand
+    from ..clients.telehand import TeleHand
+    from ..link.open_board import open_board
     from ..recorder import RecordingSession, SessionConfig, SessionStatus, TerminalKeys
-    from ..telehand import TeleHand
     from ..twin import DEFAULT_MAX_MISMATCH_MM, Relay, engage
 
     if args.telehand is None and args.deltahand is None:

@@ -10,10 +10,11 @@ from rich.progress_bar import ProgressBar
 from rich.table import Table
 from rich.text import Text
 
-if TYPE_CHECKING:
-    from ..monitor import BoardInfo, Snapshot
+from ..hand.limits import STROKE_MM
 
-STROKE_MM = 20.0
+if TYPE_CHECKING:
+    from ..tools.monitor import BoardInfo, Snapshot
+
 
 
 def kv_table(title: str, rows: Iterable[tuple[str, RenderableType]]) -> Table:

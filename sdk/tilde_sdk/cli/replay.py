@@ -26,9 +26,9 @@ def register(sub: Subparsers) -> None:
 
 
 def _replay(args: argparse.Namespace, ui: Ui) -> int:
-    from ..deltahand import DeltaHand
-    from ..discovery import open_board
-    from ..replay import ReplayProgress, replay
+    from ..clients.deltahand import DeltaHand
+    from ..link.open_board import open_board
+    from ..tools.replay import ReplayProgress, replay
 
     with open_board(args.deltahand, DeltaHand) as hand:
         bar = Progress(TextColumn("{task.fields[phase]:<5}"), BarColumn(), TextColumn("{task.percentage:>5.1f} %"))

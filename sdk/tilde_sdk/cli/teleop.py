@@ -31,10 +31,10 @@ def register(sub: Subparsers) -> None:
 
 
 def _teleop(args: argparse.Namespace, ui: Ui) -> int:
-    from ..deltahand import DeltaHand
-    from ..discovery import open_board
-    from ..monitor import Monitor
-    from ..telehand import TeleHand
+    from ..clients.deltahand import DeltaHand
+    from ..clients.telehand import TeleHand
+    from ..link.open_board import open_board
+    from ..tools.monitor import Monitor
     from ..twin import DEFAULT_MAX_MISMATCH_MM, EngageProgress, Relay, engage
 
     limit = DEFAULT_MAX_MISMATCH_MM if args.max_mismatch is None else args.max_mismatch

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..device import Device, Received
+from ..link.device import Device, Received
 from ..protocol import messages as m
 from .episode_format import (
     ACTIONS,

@@ -6,8 +6,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from ..clock import ClockSync
-from ..device import Device
+from ..link.clock import ClockSync
+from ..link.device import Device
 from ..protocol import messages as m
 from .episode_format import FORMAT_VERSION
 

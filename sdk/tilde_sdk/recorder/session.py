@@ -28,8 +28,8 @@ from typing import Any, Literal
 
 import numpy.typing as npt
 
-from ..device import Device
 from ..errors import DisconnectedError, TildeError
+from ..link.device import Device
 from .episode import EpisodeRecorder, EpisodeSettings, EpisodeSources, discard_episode
 from .episode_format import (
     ACTIONS,

@@ -6,7 +6,7 @@ the USB host link and the Serial1 twin link as ptys or TCP sockets. This module
 starts it, reads the port names it prints, and speaks its control protocol::
 
     with VirtualDeltaHand(mode="lockstep", storage="hand.cfg") as hand:
-        with Device(hand.host) as dh:             # tilde_sdk.device, over the host pty
+        with Device(hand.host) as dh:             # tilde_sdk.link.device, over the host pty
             ...
         hand.run_us(10_000)                       # lockstep: advance 10 ms
         print(hand.positions_um(), hand.stats().checker_violations)
@@ -24,7 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from .process import REPO_ROOT, Mode, SimError, SimProcess, find_file, flag_args, parse_stats, port_url
+from ..link.virtual_boards import port_url
+from ..paths import REPO_ROOT
+from .process import Mode, SimError, SimProcess, find_file, flag_args, parse_stats
 
 DEFAULT_BINARY = REPO_ROOT / "build" / "native" / "firmware" / "sim" / "deltahand" / "deltahand_sim"
 ENV_BINARY = "TILDE_DELTAHAND_SIM"

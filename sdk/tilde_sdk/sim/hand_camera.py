@@ -12,8 +12,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ..camera import SyntheticCamera
-from ..deltahand import DeltaHand
-from ..kinematics import HandKinematics
+from ..clients.deltahand import DeltaHand
+from ..hand.kinematics import HandKinematics
 from ..protocol import messages as m
 
 FINGER_COLOURS = ((230, 60, 60), (60, 200, 60), (60, 90, 230), (230, 200, 40))  # RGB

@@ -21,9 +21,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Literal, Self, TypeVar
 
-from . import registry
-
-REPO_ROOT = Path(__file__).resolve().parents[3]
+from ..link import virtual_boards
 
 Mode = Literal["realtime", "fast", "lockstep"]
 
@@ -74,13 +72,6 @@ def flag_args(*flags: tuple[str, object]) -> list[str]:
     return out
 
 
-def port_url(spec: str) -> str:
-    """`/dev/pts/7` stays; `tcp:127.0.0.1:PORT` becomes a pyserial socket:// URL."""
-    if spec.startswith("tcp:"):
-        return "socket://" + spec[len("tcp:") :]
-    return spec
-
-
 class SimProcess:
     """Starts a harness with `args` (its `--control tcp:0` included), reads the banner's
     `keys` (CONTROL among them) into `ports`, and connects to the control socket."""
@@ -124,8 +115,8 @@ class SimProcess:
             self._sock = socket.create_connection(self.control_address, timeout=startup_timeout_s)
             self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._rfile = self._sock.makefile("rb")
-            # Announce the board so tilde_sdk.discovery lists it (sim/registry.py).
-            self._registration = registry.register_sim(name, self._proc.pid, self.ports)
+            # Announce the board so tilde_sdk.link.discovery lists it (link/virtual_boards.py).
+            self._registration = virtual_boards.register_sim(name, self._proc.pid, self.ports)
         except BaseException:
             self._kill()
             raise
@@ -173,7 +164,7 @@ class SimProcess:
                     ports[key] = value.strip()
 
     def _kill(self) -> int:
-        registry.unregister(self._registration)
+        virtual_boards.unregister(self._registration)
         self._registration = None
         if self._proc.poll() is None:
             self._proc.terminate()

@@ -24,7 +24,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .process import REPO_ROOT, Mode, SimProcess, find_file, flag_args, parse_stats, port_url
+from ..link.virtual_boards import port_url
+from ..paths import REPO_ROOT
+from .process import Mode, SimProcess, find_file, flag_args, parse_stats
 
 DEFAULT_BINARY = REPO_ROOT / "build" / "native" / "firmware" / "sim" / "telehand_sim"
 DEFAULT_ELF = REPO_ROOT / "build" / "avr" / "firmware" / "telehand_mega" / "telehand.elf"

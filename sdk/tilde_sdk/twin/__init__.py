@@ -1,7 +1,7 @@
 """Twin mode: the DeltaHand following the TeleHand, directly (UART to UART) or relayed by
 the host, with a safe engage, the policy-to-person handover and link diagnostics."""
 
-from .direct import DirectTwin, TwinLinkReport, check_link, measure_link
+from .direct import DirectTwin, check_link, measure_link
 from .engage import (
     DEFAULT_ENGAGED_TOL_MM,
     DEFAULT_MAX_MISMATCH_MM,
@@ -16,6 +16,7 @@ from .engage import (
 )
 from .errors import EngageRefused, EngageTimeout, HandoverTimeout, RelayError, TwinError, TwinLinkError
 from .handover import Handover, HandoverUpdate
+from .link_report import TwinLinkReport
 from .mismatch import Mismatch, MismatchRow, read_mismatch
 from .relay import Forwarded, Relay, RelayStats
 

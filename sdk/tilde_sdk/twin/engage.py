@@ -19,12 +19,13 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from ..deltahand import DeltaHand
+from ..clients.deltahand import DeltaHand
+from ..clients.telehand import TeleHand
 from ..errors import TildeError
 from ..protocol import messages as m
-from ..telehand import TeleHand
-from .direct import DirectTwin, TwinLinkReport
+from .direct import DirectTwin
 from .errors import EngageRefused, EngageTimeout
+from .link_report import TwinLinkReport
 from .mismatch import Mismatch, fresh, read_mismatch
 from .relay import Relay
 

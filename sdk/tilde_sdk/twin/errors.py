@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 from ..errors import TildeError
-
-if TYPE_CHECKING:
-    from .direct import TwinLinkReport
-    from .mismatch import Mismatch
+from .link_report import TwinLinkReport
+from .mismatch import Mismatch
 
 
 class TwinError(TildeError):

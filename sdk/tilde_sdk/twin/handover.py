@@ -15,8 +15,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from ..deltahand import DeltaHand
-from ..telehand import TeleHand
+from ..clients.deltahand import DeltaHand
+from ..clients.telehand import TeleHand
 from .direct import DirectTwin
 from .engage import Engaged, EngageProgress, TwinMode, engage, make_follower
 from .errors import HandoverTimeout

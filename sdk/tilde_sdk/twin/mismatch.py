@@ -5,10 +5,10 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-from ..deltahand import JOINTS_PER_FINGER, DeltaHand
-from ..device import Device, M
+from ..clients.deltahand import JOINTS_PER_FINGER, DeltaHand
+from ..clients.telehand import TeleHand
+from ..link.device import Device, M
 from ..protocol import messages as m
-from ..telehand import TeleHand
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,11 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from ..deltahand import DeltaHand
-from ..device import Received
+from ..clients.deltahand import DeltaHand
+from ..clients.telehand import TeleHand
 from ..errors import TildeError
+from ..link.device import Received
 from ..protocol import messages as m
-from ..telehand import TeleHand
 from .errors import RelayError
 
 SWITCH_INTERVAL_S = 0.0005

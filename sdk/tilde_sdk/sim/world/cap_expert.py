@@ -41,8 +41,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
-from ...geometry import N_FINGERS
-from ...kinematics import HandKinematics, UnreachableError
+from ...hand.geometry import N_FINGERS
+from ...hand.kinematics import HandKinematics, UnreachableError
 from .experts import BlockSlideExpertConfig, rest_joints
 from .tasks import CapTwist
 from .tip_control import TipPathExpert, run_in_world

@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...geometry import N_FINGERS
+from ...hand.geometry import N_FINGERS
 from .model import MM
 
 F64 = npt.NDArray[np.float64]

@@ -51,8 +51,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ...geometry import N_FINGERS
-from ...kinematics import HandKinematics, UnreachableError
+from ...hand.geometry import N_FINGERS
+from ...hand.kinematics import HandKinematics, UnreachableError
 from .tasks import BlockSlide
 from .tip_control import MAX_CALL_DT_S, TipPathExpert, run_in_world
 from .world import World

@@ -1,6 +1,6 @@
-"""The world's MJCF, built in code from the hand's geometry (one definition: tilde_sdk.geometry).
+"""The world's MJCF, built in code from the hand's geometry (one definition: tilde_sdk.hand.geometry).
 
-Frames: MuJoCo works in metres; the world frame is the hand frame (mm, tilde_sdk.geometry) scaled to
+Frames: MuJoCo works in metres; the world frame is the hand frame (mm, tilde_sdk.hand.geometry) scaled to
 metres and raised by the palm height, so the table top is the plane z = 0 and the palm sits at
 z = palm_height. World x, y are hand x, y. The hand body is fixed; each fingertip is a sphere on its
 own x/y/z slide joints inside it, driven by force-limited position servos (coupling.py) toward the FK
@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...kinematics import HandKinematics
+from ...hand.kinematics import HandKinematics
 
 MM = 1e-3  # metres per mm
 

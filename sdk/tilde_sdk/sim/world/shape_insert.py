@@ -74,8 +74,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...geometry import N_FINGERS
-from ...kinematics import HandKinematics, UnreachableError
+from ...hand.geometry import N_FINGERS
+from ...hand.kinematics import HandKinematics, UnreachableError
 from .experts import BlockSlideExpertConfig, rest_joints
 from .model import MM
 from .tasks import BLOCK_FRICTION, ObjectSpec, Shape, Task, _v, _yaw_quat

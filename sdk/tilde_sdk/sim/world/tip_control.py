@@ -13,9 +13,9 @@ from typing import TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from ...deltahand import DEFAULT_LIMITS_MM
-from ...geometry import N_FINGERS
-from ...kinematics import HandKinematics
+from ...hand.geometry import N_FINGERS
+from ...hand.kinematics import HandKinematics
+from ...hand.limits import DEFAULT_LIMITS_MM
 from .world import World
 
 F64 = npt.NDArray[np.float64]

@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...kinematics import N_JOINTS, HandKinematics
+from ...hand.kinematics import N_JOINTS, HandKinematics
 from ...protocol import messages as m
 from .coupling import FingertipCoupling
 from .model import WorldConfig, build_mjcf
@@ -30,7 +30,7 @@ F64 = npt.NDArray[np.float64]
 
 
 class JointSource(Protocol):
-    """What `follow` needs of a hand: tilde_sdk.deltahand.DeltaHand (any Device) has it."""
+    """What `follow` needs of a hand: tilde_sdk.clients.deltahand.DeltaHand (any Device) has it."""
 
     def latest(self, msg_type: type[m.JointState]) -> m.JointState | None: ...
 

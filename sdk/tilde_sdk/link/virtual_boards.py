@@ -160,14 +160,19 @@ def register(
     return path
 
 
+def port_url(spec: str) -> str:
+    """`/dev/pts/7` stays; `tcp:127.0.0.1:PORT` becomes a pyserial socket:// URL."""
+    if spec.startswith("tcp:"):
+        return "socket://" + spec[len("tcp:") :]
+    return spec
+
+
 def register_sim(name: str, pid: int, banner: Mapping[str, str]) -> Path | None:
     """Registers a harness from its program name and banner (SimProcess calls this).
     Returns None (and writes nothing) for an unknown harness, when disabled, or when the
     directory cannot be written: a simulator must start even then."""
     if not enabled() or name not in SIMULATORS:
         return None
-    from .process import port_url
-
     kind, host_key, board_kind = SIMULATORS[name]
     ports = {k.lower(): port_url(v) for k, v in banner.items() if k != "CONTROL"}
     ports["control"] = banner.get("CONTROL", "")

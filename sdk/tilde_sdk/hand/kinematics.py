@@ -21,7 +21,7 @@ from typing import Literal
 import numpy as np
 import numpy.typing as npt
 
-from .errors import TildeError
+from ..errors import TildeError
 from .geometry import N_FINGERS, TOWERS_PER_FINGER, HandGeometry
 
 F64 = npt.NDArray[np.float64]

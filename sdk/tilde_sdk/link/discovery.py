@@ -1,6 +1,6 @@
 """Finding boards: serial ports with their USB identity, and the running virtual boards.
 
-    >>> from tilde_sdk.discovery import find_boards, open_board
+    >>> from tilde_sdk import find_boards, open_board
     >>> for b in find_boards():
     ...     print(b.describe())
     /dev/serial/by-id/usb-Adafruit_Feather_M0_ABC123-if00  deltahand  Adafruit Feather M0  239A:800B  SN ABC123
@@ -15,7 +15,7 @@ Board specs, accepted by `resolve`, `open_board` and `Device(...)` itself:
 | `socket://host:port`, `loop://`, `rfc2217://...` | that pyserial URL |
 | `serial:<SN>` | the USB port whose serial number is SN |
 | `239a:800b` (`vid:pid`, hex) | the one USB port with that id |
-| `virtual:deltahand`, `virtual:<kind>:<pid>`, `virtual` | a running virtual board (sim/registry.py) |
+| `virtual:deltahand`, `virtual:<kind>:<pid>`, `virtual` | a running virtual board (link/virtual_boards.py) |
 | `deltahand`, `telehand` | the one board of that kind, real or virtual |
 
 A spec that matches nothing raises BoardNotFoundError, one that matches several
@@ -32,15 +32,12 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, TypeVar, overload
+from typing import Any, Protocol
 
-from .errors import AmbiguousBoardError, BoardNotFoundError
-from .protocol import messages as m
-from .sim import registry
+from ..errors import AmbiguousBoardError, BoardNotFoundError
+from ..protocol import messages as m
+from . import virtual_boards
 from .transport import is_url
-
-if TYPE_CHECKING:
-    from .device import Device
 
 BY_ID_DIR = Path("/dev/serial/by-id")
 
@@ -212,9 +209,9 @@ def list_ports(ports: Iterable[PortInfo] | None = None, by_id_dir: Path | None =
 
 
 def list_virtual(kind: str | None = None) -> list[BoardPort]:
-    """The running virtual boards (sim/registry.py), oldest first."""
+    """The running virtual boards (link/virtual_boards.py), oldest first."""
     out = []
-    for e in registry.entries(kind):
+    for e in virtual_boards.entries(kind):
         name = "virtual DeltaHand" if e.kind == "deltahand" else "virtual TeleHand"
         out.append(
             BoardPort(
@@ -326,7 +323,7 @@ def resolve_board(spec: str, *, ports: Iterable[PortInfo] | None = None, by_id_d
                 raise ValueError(f"{spec!r}: the pid after the kind must be a number") from None
             found = [b for b in found if b.sim_pid == pid]
         what = f"running virtual {want or 'board'}" + (f" with pid {rest[1]}" if len(rest) > 1 else "")
-        return _one(spec, found, what + f" (registry {registry.registry_dir()})")
+        return _one(spec, found, what + f" (registry {virtual_boards.registry_dir()})")
     # A bare kind: the one board of that kind, real or virtual.
     return _one(spec, find_boards(low, ports=ports, by_id_dir=by_id_dir), f"{low} (USB or virtual)")
 
@@ -334,37 +331,6 @@ def resolve_board(spec: str, *, ports: Iterable[PortInfo] | None = None, by_id_d
 def resolve(spec: str, **kwargs: Any) -> str:
     """The URL or path to open for `spec`."""
     return resolve_board(spec, **kwargs).url
-
-
-D = TypeVar("D", bound="Device")
-
-
-@overload
-def open_board(spec: str | BoardPort, cls: None = None, **kwargs: Any) -> Device: ...
-
-
-@overload
-def open_board(spec: str | BoardPort, cls: type[D], **kwargs: Any) -> D: ...
-
-
-def open_board(spec: str | BoardPort, cls: type[Any] | None = None, **kwargs: Any) -> Any:
-    """Opens the board `spec` names with `cls` (default Device; DeltaHand, TeleHand work
-    too) and checks that the board that answered is of the kind the spec promised.
-    The Device keeps the spec, so a reconnect finds the board again even when its tty
-    number changed. kwargs go to the class (timeout, reconnect, ...)."""
-    from .device import Device
-
-    target = spec.spec if isinstance(spec, BoardPort) else spec
-    board = spec if isinstance(spec, BoardPort) else resolve_board(target)
-    klass: type[Device] = Device if cls is None else cls
-    dev = klass(target, **kwargs)
-    info = dev.info
-    if board.kind is not None and info is not None and not board.clone:
-        got = BOARD_KIND_NAMES.get(info.board_kind)
-        if got is not None and got != board.kind:
-            dev.close()
-            raise BoardNotFoundError(target, f"{board.url} answered as a {m.BoardKind(info.board_kind).name}")
-    return dev
 
 
 __all__ = [
@@ -379,7 +345,6 @@ __all__ = [
     "kind_name",
     "list_ports",
     "list_virtual",
-    "open_board",
     "resolve",
     "resolve_board",
 ]

@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from .deltahand import DeltaHand
-from .desired_source import DesiredSource
-from .protocol import messages as m
-from .recorder.desired import desired_targets
-from .recorder.reader import Episode, load_episode
+from ..clients.deltahand import DeltaHand
+from ..desired_source import DesiredSource
+from ..protocol import messages as m
+from ..recorder.desired import desired_targets
+from ..recorder.reader import Episode, load_episode
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@
 4. build the dataset (zarr replay buffer at 20 Hz) and export it to LeRobotDataset v3.0;
 5. write the plots and print the mapping error.
 
-    python -m tilde_sdk.demo [--episodes 3] [--episode-time 5] [--out build/demo]
+    python -m tilde_sdk.tools.demo [--episodes 3] [--episode-time 5] [--out build/demo]
 """
 
 from __future__ import annotations
@@ -25,17 +25,17 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from .camera import Camera
-from .dataset import BuildConfig, ReplayBuffer, build_replay_buffer, export_lerobot
-from .deltahand import DeltaHand
+from ..camera import Camera
+from ..clients.deltahand import DeltaHand
+from ..clients.telehand import TeleHand
+from ..dataset import BuildConfig, ReplayBuffer, build_replay_buffer, export_lerobot
+from ..paths import REPO_ROOT
+from ..protocol import messages as m
+from ..recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus, list_episodes, load_episode
+from ..sim.hand_camera import hand_camera
+from ..sim.rig import Pose, VirtualRig
+from ..twin import Engaged, EngageProgress, engage
 from .plot import from_recording, make_episode_plots
-from .protocol import messages as m
-from .recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus, list_episodes, load_episode
-from .sim.hand_camera import hand_camera
-from .sim.process import REPO_ROOT
-from .sim.rig import Pose, VirtualRig
-from .telehand import TeleHand
-from .twin import Engaged, EngageProgress, engage
 
 
 def task_pose(episode: int) -> Pose:

@@ -6,14 +6,14 @@
     flash_keeping_config(plan, ask=yes_or_no)   # the same, with the configuration kept (below)
 
 An upload erases what the Feather stores (bossac --erase), so flash_keeping_config()
-first keeps a host copy of the board's configuration (tilde_sdk.config_copy), then
+first keeps a host copy of the board's configuration (tilde_sdk.link.config_copy), then
 uploads, waits for the board, and when it comes back on defaults offers (`ask`) to
 write the copy back.
 
 The environments come from the project's platformio.ini (`telehand`: board
 megaatmega2560; `deltahand`: board adafruit_feather_m0); an env may be named by its
 board too. With no env, the board on the port is recognised by its USB VID:PID
-(tilde_sdk.discovery; so a board without Tilde firmware, or a Feather in its
+(tilde_sdk.link.discovery; so a board without Tilde firmware, or a Feather in its
 bootloader, is found too), else by its INFO; with no port, the one connected board of
 the env's kind is used, or none (PlatformIO then looks for it). A port may be a
 discovery spec (`serial:<SN>`, `deltahand`). PlatformIO is an optional extra:
@@ -32,12 +32,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from .errors import TildeError
-from .sim.process import REPO_ROOT
+from ..errors import TildeError
+from ..paths import REPO_ROOT
 
 if TYPE_CHECKING:
-    from .device import Device
-    from .discovery import BoardPort
+    from ..link.device import Device
+    from ..link.discovery import BoardPort
 
 PIO_NAMES = ("pio", "platformio")
 INSTALL_HINT = (
@@ -119,15 +119,15 @@ def resolve_env(envs: dict[str, FlashEnv], name_or_board: str) -> FlashEnv:
 
 def usb_boards() -> list[BoardPort]:
     """Connected USB ports whose id names a board (bootloader ports included)."""
-    from .discovery import find_boards
+    from ..link.discovery import find_boards
 
     return find_boards(include_virtual=False)
 
 
 def kind_by_handshake(port: str) -> str | None:
     """The kind of board on `port` by its INFO, for ports whose USB id says nothing."""
-    from .device import Device
-    from .discovery import BOARD_KIND_NAMES
+    from ..link.device import Device
+    from ..link.discovery import BOARD_KIND_NAMES
 
     try:
         with Device(port, retries=0) as dev:
@@ -170,7 +170,7 @@ def plan_flash(
     boards: Sequence[BoardPort] | None = None,
 ) -> FlashPlan:
     """Decides the env and port and builds the command (`boards` defaults to `usb_boards()`)."""
-    from .discovery import is_spec, resolve_board
+    from ..link.discovery import is_spec, resolve_board
 
     proj = project_dir() if project is None else Path(project)
     envs = read_envs(proj)
@@ -220,7 +220,7 @@ class FlashResult:
 
 
 def _open(port: str) -> Device:
-    from .device import Device
+    from ..link.device import Device
 
     return Device(port, retries=0, reconnect=False)
 
@@ -236,7 +236,7 @@ def flash_keeping_config(
     open_device: Callable[[str], Device] = _open,
 ) -> FlashResult:
     """flash(), with the board's configuration copied before and (if `ask` agrees) restored after."""
-    from . import config_copy as cc
+    from ..link import config_copy as cc
 
     notes: list[str] = []
     copy: Path | None = None

@@ -5,7 +5,7 @@
 virtual boards' TCP ports), loop://, rfc2217://. `read_some` reads whatever is
 there in one call, also on sockets (pyserial's socket port reports at most one byte
 waiting, which would cost one Python call per byte). Board specs (serial:<SN>,
-vid:pid, virtual:deltahand) are resolved by `tilde_sdk.discovery`.
+vid:pid, virtual:deltahand) are resolved by `tilde_sdk.link.discovery`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import serial
 
-from .errors import PortOpenError
+from ..errors import PortOpenError
 
 DEFAULT_BAUD = 1_000_000
 READ_CHUNK = 1 << 16

@@ -17,13 +17,14 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from .deltahand import DeltaHand, FaultReport, WrongBoardError
-from .device import Device
-from .discovery import open_board, resolve_board
-from .errors import DeviceTimeoutError, NackError
-from .protocol import check_info
-from .protocol import messages as m
-from .telehand import TeleHand
+from ..clients.deltahand import DeltaHand, FaultReport, WrongBoardError
+from ..clients.telehand import TeleHand
+from ..errors import DeviceTimeoutError, NackError
+from ..link.device import Device
+from ..link.discovery import resolve_board
+from ..link.open_board import open_board
+from ..protocol import check_info
+from ..protocol import messages as m
 
 STATUS_REASONS: dict[m.Status, str] = {
     m.Status.CALIBRATION_DEFAULTS: "stored calibration missing or corrupt; defaults are in use",

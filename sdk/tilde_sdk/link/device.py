@@ -32,10 +32,8 @@ from typing import Any, Self, TypeVar
 
 import serial
 
-from . import discovery
-from .clock import ClockSync
-from .errors import DeviceTimeoutError, DisconnectedError, NackError, PortOpenError, TildeError, WriteTimeoutError
-from .protocol import (
+from ..errors import DeviceTimeoutError, DisconnectedError, NackError, PortOpenError, TildeError, WriteTimeoutError
+from ..protocol import (
     DecodeCounters,
     Message,
     Packet,
@@ -45,7 +43,9 @@ from .protocol import (
     check_info,
     encode,
 )
-from .protocol import messages as m
+from ..protocol import messages as m
+from . import discovery
+from .clock import ClockSync
 from .transport import DEFAULT_BAUD, NodeIdentity, open_port, pty_identity, read_some, same_node
 
 M = TypeVar("M", bound=Message)
@@ -238,7 +238,7 @@ class Device:
     """One board on one port. Use as a context manager.
 
     `port`: a path, a pyserial URL, a board spec (serial:<SN>, vid:pid, virtual:deltahand;
-    see tilde_sdk.discovery) or an open pyserial port. `reconnect` defaults to True for
+    see tilde_sdk.link.discovery) or an open pyserial port. `reconnect` defaults to True for
     names and False for port objects. `busy_timeout`: how long a request answered NACK
     BUSY is retried (with backoff from 2 ms to 50 ms) before NackError; 0 disables.
     `require_same_board`: refuse (stay disconnected) if another board (kind or uid)
@@ -845,7 +845,7 @@ class Device:
 
     def store_config(self, action: m.ConfigAction = m.ConfigAction.SAVE, *, keep_copy: bool = True) -> None:
         """CONFIG_STORE. After a SAVE, a host-side copy of the configuration is kept too
-        (tilde_sdk.config_copy: an upload erases what the board stores), unless `keep_copy`
+        (tilde_sdk.link.config_copy: an upload erases what the board stores), unless `keep_copy`
         is False or $TILDE_CONFIG_COPY is 0; a copy that cannot be written is logged, not raised."""
         self.command(m.ConfigStore(int(action)), timeout=max(self.timeout, 1.0))
         if action == m.ConfigAction.SAVE and keep_copy and os.environ.get("TILDE_CONFIG_COPY", "1") != "0":

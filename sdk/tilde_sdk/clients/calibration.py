@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .device import Received
-from .errors import TildeError
-from .protocol import messages as m
+from ..errors import TildeError
+from ..link.device import Received
+from ..protocol import messages as m
 from .telehand import N_SLIDERS, Calibration, TeleHand
 
 ENV_DIR = "TILDE_CALIBRATION_DIR"

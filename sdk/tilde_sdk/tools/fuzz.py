@@ -1,6 +1,6 @@
 """Hostile input against a live board, with exact accounting (`tilde fuzz`).
 
-    from tilde_sdk.fuzz import run_fuzz
+    from tilde_sdk.tools.fuzz import run_fuzz
     report = run_fuzz(device, seconds=10, seed=1)   # any Device: real or virtual board
     print(report.render())
     assert report.ok, report.failures
@@ -63,11 +63,11 @@ from typing import TYPE_CHECKING
 
 from cobs import cobs
 
-from .device import Device, Received
-from .errors import DeviceTimeoutError, TildeError
-from .protocol import DecodeCounters, Message, StreamDecoder, crc16, encode
-from .protocol import messages as m
-from .protocol.messages import CRC_SIZE, HEADER_SIZE, MAX_FRAME, MAX_PAYLOAD, MESSAGES, PROTOCOL_VERSION
+from ..errors import DeviceTimeoutError, TildeError
+from ..link.device import Device, Received
+from ..protocol import DecodeCounters, Message, StreamDecoder, crc16, encode
+from ..protocol import messages as m
+from ..protocol.messages import CRC_SIZE, HEADER_SIZE, MAX_FRAME, MAX_PAYLOAD, MESSAGES, PROTOCOL_VERSION
 
 if TYPE_CHECKING:
     from hypothesis.strategies import SearchStrategy

@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..link.device import Device
+from ..protocol import messages as m
 from .deltahand import WrongBoardError
-from .device import Device
-from .protocol import messages as m
 
 N_SLIDERS = m.N_JOINTS
 TELEHAND_KINDS = (m.BoardKind.TELEHAND, m.BoardKind.VIRTUAL_TELEHAND)

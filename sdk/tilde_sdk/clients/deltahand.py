@@ -14,32 +14,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from .device import Device, Received
-from .errors import FAULT_REASONS, TildeError
-from .protocol import messages as m
+from ..errors import FAULT_REASONS, TildeError
+from ..hand.limits import STROKE_MM
+from ..link.device import Device, Received
+from ..protocol import messages as m
 
 if TYPE_CHECKING:
-    from .kinematics import HandKinematics
+    from ..hand.kinematics import HandKinematics
 
 N_FINGERS = 4
 JOINTS_PER_FINGER = 3
 N_JOINTS = m.N_JOINTS
-# The stroke is the range a target may ever take on the wire (the limit parameters' own bounds).
-STROKE_MM = m.PARAMS[int(m.ParamId.TARGET_MAX_UM)].max / 1000.0
-
-
-# The board's target limits out of the box (TARGET_MIN_UM / TARGET_MAX_UM defaults): a target
-# outside them is clipped by the firmware, so planners that drive a stock board stay inside.
-def _default_um(pid: m.ParamId) -> tuple[int, ...]:
-    d = m.PARAMS[int(pid)].default
-    return d if isinstance(d, tuple) else (d,)
-
-
-# (the tightest joint's, where the defaults are per joint)
-DEFAULT_LIMITS_MM = (
-    max(_default_um(m.ParamId.TARGET_MIN_UM)) / 1000.0,
-    min(_default_um(m.ParamId.TARGET_MAX_UM)) / 1000.0,
-)
 DELTAHAND_KINDS = (m.BoardKind.DELTAHAND, m.BoardKind.VIRTUAL_DELTAHAND)
 
 
@@ -120,7 +105,7 @@ class DeltaHand(Device):
     @property
     def kinematics(self) -> HandKinematics:
         if self._kin is None:
-            from .kinematics import HandKinematics
+            from ..hand.kinematics import HandKinematics
 
             self._kin = HandKinematics()
         return self._kin

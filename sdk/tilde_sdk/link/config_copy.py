@@ -22,14 +22,12 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
-from .errors import TildeError
-from .protocol import messages as m
-from .protocol.base import ParamSpec
-
-if TYPE_CHECKING:
-    from .device import Device
+from ..errors import NackError, TildeError
+from ..protocol import messages as m
+from ..protocol.base import ParamSpec
+from .discovery import list_ports
 
 ENV_DIR = "TILDE_CONFIG_DIR"
 DEFAULT_DIR = Path("~/.config/tilde/boards")
@@ -44,6 +42,19 @@ KIND_OF_BOARD = {
 LAST = ("TWIN_ENABLE",)
 
 Values = dict[str, list[int]]  # parameter name -> one value, or one per joint
+
+
+class Board(Protocol):
+    """What a copy needs of a board's link (a Device or a client; the Device calls in here itself)."""
+
+    info: m.Info | None
+    url: str
+    port_name: str
+
+    def hello(self) -> m.Info: ...
+    def get_param(self, param: str | int, index: int = 0) -> int: ...
+    def set_param(self, param: str | int, value: int, index: int = 0) -> int: ...
+    def store_config(self, action: m.ConfigAction = m.ConfigAction.SAVE, *, keep_copy: bool = True) -> None: ...
 
 
 class ConfigCopyError(TildeError):
@@ -65,7 +76,7 @@ def default_dir() -> Path:
     return Path(os.environ.get(ENV_DIR, str(DEFAULT_DIR))).expanduser()
 
 
-def _info(dev: Device) -> m.Info:
+def _info(dev: Board) -> m.Info:
     return dev.info if dev.info is not None else dev.hello()
 
 
@@ -82,7 +93,7 @@ def params_of(kind: str) -> list[ParamSpec]:
     return sorted(specs, key=lambda p: (p.name in LAST, p.id))
 
 
-def read_values(dev: Device) -> Values:
+def read_values(dev: Board) -> Values:
     """Every writable parameter of the board, as it is now."""
     kind = kind_of(_info(dev))
     return {p.name: [dev.get_param(p.id, j) for j in range(m.N_JOINTS if p.per_joint else 1)] for p in params_of(kind)}
@@ -92,19 +103,16 @@ def copy_path(kind: str, uid: str, path_dir: str | os.PathLike[str] | None = Non
     return (Path(path_dir) if path_dir is not None else default_dir()) / f"{kind}-{uid}.json"
 
 
-def usb_serial_of(dev: Device) -> str | None:
+def usb_serial_of(dev: Board) -> str | None:
     """The USB serial number of the board's port, when the port is a USB one."""
-    from .discovery import list_ports
-
-    names = {getattr(dev, "url", None), getattr(dev, "port_name", None)}
-    real = {os.path.realpath(n) for n in names if isinstance(n, str)}
+    real = {os.path.realpath(n) for n in (dev.url, dev.port_name)}
     for p in list_ports():
         if os.path.realpath(p.device) in real and p.serial_number:
             return p.serial_number
     return None
 
 
-def save_copy(dev: Device, path_dir: str | os.PathLike[str] | None = None, *, usb_serial: str | None = None) -> Path:
+def save_copy(dev: Board, path_dir: str | os.PathLike[str] | None = None, *, usb_serial: str | None = None) -> Path:
     """Reads the board's configuration and writes its copy (atomically); returns the file."""
     info = _info(dev)
     kind = kind_of(info)
@@ -146,7 +154,7 @@ def load_copy(path: str | os.PathLike[str]) -> ConfigCopy:
 
 
 def find_copy(
-    dev: Device, path_dir: str | os.PathLike[str] | None = None, *, usb_serial: str | None = None
+    dev: Board, path_dir: str | os.PathLike[str] | None = None, *, usb_serial: str | None = None
 ) -> ConfigCopy | None:
     """This board's copy: by uid, else the newest of its kind with the same USB serial number."""
     info = _info(dev)
@@ -162,7 +170,7 @@ def find_copy(
     return max(same, key=lambda c: c.saved_unix_s) if same else None
 
 
-def needs_restore(dev: Device) -> bool:
+def needs_restore(dev: Board) -> bool:
     """True when the board found no stored configuration (or a corrupt one) at boot."""
     info = dev.hello()  # status now, not at connect
     return bool(info.status & m.Status.CALIBRATION_DEFAULTS)
@@ -178,7 +186,7 @@ def differences(copy: ConfigCopy, now: Values) -> list[str]:
     return out
 
 
-def restore_copy(dev: Device, copy: ConfigCopy, *, save: bool = True) -> list[str]:
+def restore_copy(dev: Board, copy: ConfigCopy, *, save: bool = True) -> list[str]:
     """Writes the copy's values (every parameter this firmware knows), then stores them; returns
     what changed. Values a parameter refuses at first (a limit below the one it depends on) are
     tried again after the others; the DeltaHand must be in IDLE."""
@@ -198,9 +206,8 @@ def restore_copy(dev: Device, copy: ConfigCopy, *, save: bool = True) -> list[st
     return differences(copy, before)
 
 
-def _write_all(dev: Device, todo: Sequence[tuple[ParamSpec, int, int]]) -> list[str]:
+def _write_all(dev: Board, todo: Sequence[tuple[ParamSpec, int, int]]) -> list[str]:
     """Writes each value; refused ones go round again while any pass makes progress."""
-    from .errors import NackError
 
     pending = list(todo)
     while pending:

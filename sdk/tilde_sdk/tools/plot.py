@@ -28,8 +28,8 @@ import numpy.typing as npt
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .desired_source import DesiredSource
-    from .recorder.reader import Episode
+    from ..desired_source import DesiredSource
+    from ..recorder.reader import Episode
 
 N_FINGERS = 4
 JOINTS_PER_FINGER = 3
@@ -116,8 +116,8 @@ def from_recording(ep: Episode, desired: DesiredSource = "auto") -> EpisodeArray
     host's actions if the episode has any (relay, policy, replay), else the TeleHand's
     joint values (SLIDERS; twin mode), else the DeltaHand's own target after limits and
     slew; or the one named."""
-    from .recorder.desired import desired_targets
-    from .recorder.episode_format import JOINT_STATE
+    from ..recorder.desired import desired_targets
+    from ..recorder.episode_format import JOINT_STATE
 
     js = ep.stream(JOINT_STATE)
     if js.size < 2:
@@ -140,7 +140,7 @@ def load_episode(path: str | Path, desired: DesiredSource = "auto") -> EpisodeAr
     """An episode folder (the recorder's), or an `.npz` written by `EpisodeArrays.save_npz`."""
     p = Path(path)
     if p.is_dir():
-        from .recorder.reader import load_episode as load_recording
+        from ..recorder.reader import load_episode as load_recording
 
         with load_recording(p) as ep:
             return from_recording(ep, desired)
