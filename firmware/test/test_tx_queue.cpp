@@ -60,3 +60,23 @@ TEST_CASE("tx queue with byte indices wraps at 256 and pops byte by byte") {
   CHECK_EQ(q.frames(), 30U);
   CHECK_EQ(q.dropped(), 30U);
 }
+
+TEST_CASE("tx queue refuses to consume more than it holds") {
+  TxQueue<16> q;
+  const uint8_t a[6] = {1, 2, 3, 4, 5, 6};
+  REQUIRE(q.push(a, 6));
+  // What a core's write() returns on failure, as size_t: (size_t)-1.
+  CHECK_FALSE(q.consume(static_cast<size_t>(-1)));
+  CHECK_FALSE(q.consume(7));
+  CHECK_EQ(q.size(), 6U);
+  const uint8_t* p = nullptr;
+  REQUIRE(q.peek(p) == 6U);
+  CHECK_EQ(p[0], 1U);  // the read position did not move back
+  CHECK(q.consume(0));
+  CHECK(q.consume(2));
+  CHECK_EQ(q.pop(), 3U);
+  CHECK(q.consume(q.size()));
+  CHECK(q.empty());
+  CHECK_FALSE(q.consume(1));
+  CHECK(q.empty());
+}

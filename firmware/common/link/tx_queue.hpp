@@ -57,7 +57,16 @@ class TxQueue {
     p = buf_ + t;
     return h >= t ? h - t : N - t;
   }
-  void consume(size_t n) { tail_ = static_cast<Index>((tail_ + n) & (N - 1U)); }
+  // Drops n sent bytes. More than are queued (a port's write() that returned
+  // (size_t)-1, say) moves nothing and returns false: the read position never
+  // moves back, so no stale byte goes out again.
+  bool consume(size_t n) {
+    if (n > size()) {
+      return false;
+    }
+    tail_ = static_cast<Index>((tail_ + n) & (N - 1U));
+    return true;
+  }
 
   // One byte for a transmit interrupt; call only when !empty().
   uint8_t pop() {
