@@ -31,6 +31,8 @@ else()
   # The virtual DeltaHand: host C++ only, so outside the simavr check in firmware/sim.
   add_subdirectory(firmware/sim/deltahand)
   add_subdirectory(firmware/test/native)
+  # The Feather board layer on fakes of the SAMD core (needs tilde_sim_models).
+  add_subdirectory(firmware/test/feather)
   if(EXISTS ${CMAKE_SOURCE_DIR}/firmware/sim/CMakeLists.txt)
     add_subdirectory(firmware/sim)
   endif()

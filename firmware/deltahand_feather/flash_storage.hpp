@@ -5,7 +5,6 @@
 // board falls back to defaults (and says so).
 #pragma once
 
-#include <sam.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -50,33 +49,10 @@ class FlashStorage : public Storage {
   }
 
  private:
+  // The rows and the NVM controller, in samd_flash.cpp (a host test links RAM fakes).
   static const uint8_t* area();
-
-  void program_row(const uint8_t* dst) {
-    NVMCTRL->CTRLB.bit.MANW = 1;
-    wait();
-    NVMCTRL->ADDR.reg = static_cast<uint32_t>(reinterpret_cast<uintptr_t>(dst) / 2U);  // 16-bit word address
-    NVMCTRL->CTRLA.reg = NVMCTRL_CTRLA_CMDEX_KEY | NVMCTRL_CTRLA_CMD_ER;
-    wait();
-    for (size_t page = 0; page < kRowBytes / kPageBytes; ++page) {
-      NVMCTRL->CTRLA.reg = NVMCTRL_CTRLA_CMDEX_KEY | NVMCTRL_CTRLA_CMD_PBC;
-      wait();
-      volatile uint32_t* out = reinterpret_cast<volatile uint32_t*>(const_cast<uint8_t*>(dst + page * kPageBytes));
-      for (size_t w = 0; w < kPageBytes / 4U; ++w) {
-        uint32_t v = 0;
-        memcpy(&v, row_ + page * kPageBytes + 4U * w, 4);
-        out[w] = v;
-      }
-      NVMCTRL->ADDR.reg = static_cast<uint32_t>(reinterpret_cast<uintptr_t>(dst + page * kPageBytes) / 2U);
-      NVMCTRL->CTRLA.reg = NVMCTRL_CTRLA_CMDEX_KEY | NVMCTRL_CTRLA_CMD_WP;
-      wait();
-    }
-  }
-
-  static void wait() {
-    while (NVMCTRL->INTFLAG.bit.READY == 0U) {
-    }
-  }
+  // Erases the row at dst and programs it with row_.
+  void program_row(const uint8_t* dst);
 
   uint8_t row_[kRowBytes];
 };

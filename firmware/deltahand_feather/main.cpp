@@ -5,7 +5,9 @@
 //   Serial1  the hardware UART on pins 0/1: twin link from the TeleHand at kTwinBaud
 //   Wire     I2C at I2C_KHZ (400 kHz): three ADS1015s and three motor FeatherWings
 // The loop moves bytes between the ports and the app, and calls poll(), which makes at
-// most one I2C transaction (about 0.1 ms), so neither port waits long.
+// most one I2C transaction (about 0.1 ms), so neither port waits long. Hardware
+// addresses are read in samd_hw.cpp and samd_flash.cpp only, so that this file runs
+// natively against fakes of the core (firmware/test/feather).
 #include <Arduino.h>
 
 #include "board_map.hpp"
@@ -13,22 +15,8 @@
 #include "drivers/adc_bank.hpp"
 #include "drivers/motor_bank.hpp"
 #include "flash_storage.hpp"
+#include "samd_hw.hpp"
 #include "wire_bus.hpp"
-
-namespace tilde {
-namespace feather {
-
-// The storage rows, row-aligned; zero in a fresh image, which reads as no record.
-__attribute__((aligned(kRowBytes), used)) const uint8_t kFlashArea[kFlashBytes] = {};
-const uint8_t* FlashStorage::area() {
-  // The NVM controller rewrites this "const" data: hide it from constant folding.
-  const uint8_t* p = kFlashArea;
-  __asm__ volatile("" : "+r"(p));
-  return p;
-}
-
-}  // namespace feather
-}  // namespace tilde
 
 namespace {
 
@@ -46,11 +34,9 @@ deltahand::BoardInfo board_info() {
   info.kind = proto::BoardKind::DELTAHAND;
   info.persistent = true;
   info.is_virtual = false;
-  // The SAMD21's 128-bit serial number (datasheet 10.3.3).
-  const uint32_t words[4] = {*reinterpret_cast<const volatile uint32_t*>(0x0080A00CUL),
-                             *reinterpret_cast<const volatile uint32_t*>(0x0080A040UL),
-                             *reinterpret_cast<const volatile uint32_t*>(0x0080A044UL),
-                             *reinterpret_cast<const volatile uint32_t*>(0x0080A048UL)};
+  // The SAMD21's 128-bit serial number, each word least significant byte first.
+  uint32_t words[4];
+  feather::read_serial_words(words);
   for (size_t i = 0; i < 16; ++i) {
     info.uid[i] = static_cast<uint8_t>(words[i / 4U] >> (8U * (i % 4U)));
   }

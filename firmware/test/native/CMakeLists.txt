@@ -24,13 +24,6 @@ add_executable(tilde_bench_native bench_native.cpp)
 target_compile_options(tilde_bench_native PRIVATE ${TILDE_WARNINGS})
 target_link_libraries(tilde_bench_native PRIVATE tilde_common)
 
-# The Feather board layer cannot be built here (no SAMD core in Debian); compiling
-# it against a stand-in Arduino.h still catches type and warning errors.
-file(GLOB TILDE_DELTAHAND_SOURCES ${TILDE_ROOT}/firmware/deltahand_feather/*.cpp)
-add_library(deltahand_compile_check OBJECT ${TILDE_DELTAHAND_SOURCES})
-target_include_directories(deltahand_compile_check PRIVATE ${TILDE_ROOT}/firmware/test/fake_arduino ${TILDE_COMMON_INCLUDE})
-target_compile_options(deltahand_compile_check PRIVATE ${TILDE_WARNINGS})
-
 # The file set `pio test -e native` builds: every file at the root of test_dir plus
 # all of common/, with PlatformIO's doctest main. Catches a layout PlatformIO would reject.
 file(GLOB TILDE_PIO_TEST_SOURCES ${TILDE_ROOT}/firmware/test/*.cpp)
