@@ -9,6 +9,7 @@
 // addresses are read in samd_hw.cpp and samd_flash.cpp only, so that this file runs
 // natively against fakes of the core (firmware/test/feather).
 #include <Arduino.h>
+#include <string.h>
 
 #include "board_map.hpp"
 #include "deltahand/deltahand_app.hpp"
@@ -28,6 +29,9 @@ drivers::AdcBank g_adc(g_bus, board::kAdcAddr, board::kAdcMap);
 drivers::MotorBank g_motors(g_bus, board::kMotorAddr, board::kMotorMap);
 deltahand::HostQueue g_host_tx;
 deltahand::TwinQueue g_twin_tx;
+// Whether the last byte each port took was inside a frame.
+bool g_host_mid_frame = false;
+bool g_twin_mid_frame = false;
 
 deltahand::BoardInfo board_info() {
   deltahand::BoardInfo info{};
@@ -45,8 +49,29 @@ deltahand::BoardInfo board_info() {
 
 deltahand::App g_app(g_storage, g_adc, g_motors, g_host_tx, g_twin_tx, board_info());
 
+// Drops the rest of the frame at the head of the queue up to its delimiter (COBS
+// keeps 0x00 out of frames), which stays queued.
+template <typename Queue>
+void skip_to_delimiter(Queue& q) {
+  const uint8_t* p = nullptr;
+  for (size_t n = q.peek(p); n > 0U; n = q.peek(p)) {
+    const uint8_t* z = static_cast<const uint8_t*>(memchr(p, 0, n));
+    q.consume(z != nullptr ? static_cast<size_t>(z - p) : n);
+    if (z != nullptr) {
+      return;
+    }
+  }
+}
+
+// Hands the port what it takes now. Only 1..n from write() are bytes sent: the SAMD
+// core's USB Serial returns 0 while no host has the port open (nothing taken: try
+// again later), and (size_t)-1 when the device is not configured (a bus reset:
+// replugged, re-enumerating) or a send timed out, its last packet lost (CDC.cpp,
+// USBCore.cpp). After -1 in mid-frame the rest of that frame goes but its delimiter:
+// the new host session starts on a frame boundary, and a reader that saw the frame's
+// start rejects just that frame.
 template <typename Port, typename Queue>
-void drain(Port& port, Queue& q) {
+void drain(Port& port, Queue& q, bool& mid_frame) {
   const uint8_t* p = nullptr;
   size_t n = q.peek(p);
   if (n == 0U) {
@@ -59,7 +84,13 @@ void drain(Port& port, Queue& q) {
   if (n > static_cast<size_t>(room)) {
     n = static_cast<size_t>(room);
   }
-  q.consume(port.write(p, n));
+  const size_t sent = port.write(p, n);
+  if (sent >= 1U && sent <= n) {
+    mid_frame = p[sent - 1U] != 0U;
+    q.consume(sent);
+  } else if (sent > n && mid_frame) {
+    skip_to_delimiter(q);
+  }
 }
 
 template <typename Port>
@@ -100,7 +131,9 @@ void loop() {
     g_app.on_twin_bytes(buf, n, now);
   }
   g_app.poll(now_us());
-  drain(Serial, g_host_tx);
-  drain(Serial1, g_twin_tx);
+  if (!feather::usb_tx_pending()) {
+    drain(Serial, g_host_tx, g_host_mid_frame);
+  }
+  drain(Serial1, g_twin_tx, g_twin_mid_frame);
   digitalWrite(board::kPinLed, g_app.controller().fault_flags() != 0U ? HIGH : LOW);
 }

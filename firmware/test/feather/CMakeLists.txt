@@ -17,6 +17,7 @@ target_compile_options(feather_hw_compile_check PRIVATE ${TILDE_WARNINGS})
 
 set(TILDE_FEATHER_TESTS
   ${CMAKE_CURRENT_SOURCE_DIR}/test_feather_boot.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/test_feather_usb.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/test_feather_bus.cpp
 )
 add_executable(tilde_tests_feather
