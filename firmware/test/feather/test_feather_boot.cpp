@@ -6,6 +6,7 @@
 
 #include "check.hpp"
 #include "deltahand_feather/board_map.hpp"
+#include "deltahand_feather/flash_storage.hpp"
 #include "feather/fake_samd.hpp"
 #include "feather/rig.hpp"
 
@@ -131,7 +132,25 @@ TEST_CASE("feather flash: SAVE programs the rows and LOAD reads them back and a 
   rig.run_for_ms(20);
   CHECK_EQ(last_ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, err), tilde::proto::Nack::kId);
   CHECK_EQ(err, static_cast<uint8_t>(tilde::proto::Error::STORAGE));
+
+  // FlashStorage's own verify says so too (config_save's read-back is a second net),
+  // and a write across the two rows keeps both rows' other bytes.
+  tilde::feather::FlashStorage fs;
+  const uint8_t magic[2] = {0x44, 0x48};
+  CHECK_FALSE(fs.write(0, magic, 2));
   fake_samd::set_stuck_bit(-1);
+  CHECK(fs.write(0, magic, 2));
+  const uint8_t before = fake_samd::flash()[251];
+  const uint8_t span[8] = {1, 2, 3, 4, 5, 6, 7, 8};
+  CHECK(fs.write(252, span, sizeof span));
+  uint8_t back[10] = {};
+  CHECK(fs.read(251, back, sizeof back));
+  CHECK_EQ(back[0], before);
+  for (size_t i = 0; i < sizeof span; ++i) {
+    CHECK_EQ(back[1 + i], span[i]);
+  }
+  CHECK_EQ(back[9], fake_samd::flash()[260]);
+  CHECK_FALSE(fs.write(510, span, 3));  // past the two rows
 }
 
 TEST_CASE("feather twin: SET_TARGETS on Serial1 drive the joints in TWIN mode") {
