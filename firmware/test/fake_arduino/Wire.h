@@ -9,8 +9,9 @@
 //   requestFrom()      uint8_t: 0 on an address NACK, else every byte asked for
 //   read()             -1 once the received bytes are used up
 // Faults are scripted per address on top: any code 0..5 (1 and 4 are the AVR core's
-// "too long" and "other", 5 its timeout since 1.8.3), fewer bytes from requestFrom(),
-// and extra time a call takes (clock stretching). Time goes on the fake clock.
+// "too long" and "other", 5 its timeout: setWireTimeout(), off by default in 1.8.7),
+// fewer bytes from requestFrom(), and extra time a call takes (clock stretching).
+// Time goes on the fake clock.
 #pragma once
 
 #include <stddef.h>

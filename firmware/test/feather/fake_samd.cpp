@@ -38,7 +38,8 @@ void FlashStorage::program_row(const uint8_t* dst) {
   }
   memcpy(g_flash + off, row_, kRowBytes);  // erase (all ones), then program row_
   if (g_stuck >= 0 && static_cast<size_t>(g_stuck) < kRowBytes) {
-    g_flash[off + static_cast<size_t>(g_stuck)] = static_cast<uint8_t>(g_flash[off + static_cast<size_t>(g_stuck)] | 1U);
+    uint8_t& cell = g_flash[off + static_cast<size_t>(g_stuck)];
+    cell = static_cast<uint8_t>(cell | 1U);
   }
   ++g_programs;
 }
