@@ -73,11 +73,12 @@ enums:
       - {name: STALL, value: 2, doc: "effort saturated without motion; that motor is off"}
       - {name: ADC_RANGE, value: 3, doc: "a position reading is outside its valid range"}
       - {name: ADC_TIMEOUT, value: 4, doc: "an ADC stopped answering"}
-      - {name: I2C_ERROR, value: 5, doc: "an I2C transfer failed"}
+      - {name: I2C_ERROR, value: 5, doc: "an I2C transfer failed (the DeltaHand reports a failing motor board as MOTOR_BOARD_LOST)"}
       - {name: ESTOP, value: 6, doc: "emergency stop requested"}
       - {name: LOOP_OVERRUN, value: 7, doc: "the control loop missed its deadline"}
       - {name: CALIBRATION_DEFAULTS, value: 8, doc: "stored calibration missing or corrupt; safe defaults in use"}
       - {name: TWIN_LINK_LOST, value: 9, doc: "no frame from the twin in watchdog time"}
+      - {name: MOTOR_BOARD_LOST, value: 10, doc: "a motor board stopped answering or came back reset; every motor is off until it is set up again. detail = I2C address + 256 * MODE1 read back (0 if none) + 65536 * I2C status (0 if it answered)"}
 
   ConfigAction:
     type: u8

@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0xB41AB464UL;
+constexpr uint32_t kSchemaHash = 0x6CE6CF0BUL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -107,6 +107,7 @@ enum class FaultCode : uint8_t {
   LOOP_OVERRUN = 7,
   CALIBRATION_DEFAULTS = 8,
   TWIN_LINK_LOST = 9,
+  MOTOR_BOARD_LOST = 10,
 };
 inline bool is_valid_fault_code(uint8_t v) {
   switch (v) {
@@ -120,6 +121,7 @@ inline bool is_valid_fault_code(uint8_t v) {
     case 7:
     case 8:
     case 9:
+    case 10:
       return true;
     default:
       return false;

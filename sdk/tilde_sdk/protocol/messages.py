@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xB41AB464
+SCHEMA_HASH = 0x6CE6CF0B
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -64,11 +64,12 @@ class FaultCode(enum.IntEnum):
     STALL = 2  # effort saturated without motion; that motor is off
     ADC_RANGE = 3  # a position reading is outside its valid range
     ADC_TIMEOUT = 4  # an ADC stopped answering
-    I2C_ERROR = 5  # an I2C transfer failed
+    I2C_ERROR = 5  # an I2C transfer failed (the DeltaHand reports a failing motor board as MOTOR_BOARD_LOST)
     ESTOP = 6  # emergency stop requested
     LOOP_OVERRUN = 7  # the control loop missed its deadline
     CALIBRATION_DEFAULTS = 8  # stored calibration missing or corrupt; safe defaults in use
     TWIN_LINK_LOST = 9  # no frame from the twin in watchdog time
+    MOTOR_BOARD_LOST = 10  # a motor board stopped answering or came back reset; every motor is off until it is set up again. detail = I2C address + 256 * MODE1 read back (0 if none) + 65536 * I2C status (0 if it answered)
 
 
 class ConfigAction(enum.IntEnum):
