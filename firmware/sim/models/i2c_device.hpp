@@ -15,6 +15,8 @@ class I2cDevice {
   virtual bool on_write(const uint8_t* data, size_t n, uint64_t t_ns) = 0;
   // Address + R: fill `n` bytes.
   virtual void on_read(uint8_t* data, size_t n, uint64_t t_ns) = 0;
+  // False while the chip cannot answer (unpowered): the bus NACKs its address.
+  virtual bool answers() const { return true; }
 
  protected:
   ~I2cDevice() = default;

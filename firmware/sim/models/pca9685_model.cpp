@@ -48,8 +48,18 @@ uint8_t next_pointer(uint8_t r) { return (r == kLastLed || r == 0xFF) ? 0 : stat
 
 }  // namespace
 
-Pca9685Model::Pca9685Model() {
+Pca9685Model::Pca9685Model() { power_on_reset(); }
+
+void Pca9685Model::set_powered(bool on) {
+  if (on && !powered_) {
+    power_on_reset();
+  }
+  powered_ = on;
+}
+
+void Pca9685Model::power_on_reset() {
   memset(regs_, 0, sizeof regs_);
+  pointer_ = 0;
   regs_[kMode1] = 0x11;  // SLEEP | ALLCALL
   regs_[kMode2] = 0x04;  // OUTDRV
   regs_[0x02] = 0xE2;    // SUBADR1..3, ALLCALLADR
@@ -108,7 +118,7 @@ void Pca9685Model::on_read(uint8_t* data, size_t n, uint64_t t_ns) {
 bool Pca9685Model::asleep() const { return (regs_[kMode1] & kSleep) != 0U; }
 
 uint16_t Pca9685Model::duty(uint8_t channel) const {
-  if (channel >= 16 || asleep()) {
+  if (channel >= 16 || asleep() || !powered_) {
     return 0;
   }
   const uint8_t* r = &regs_[kLed0 + 4 * channel];

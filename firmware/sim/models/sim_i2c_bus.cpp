@@ -8,7 +8,7 @@
 //   write_read: on_write() is stamped at the end of the write phase (START, address,
 //               wn bytes), on_read() at the STOP; the clock advances by
 //               drivers::write_read_ns(). With wn == 0 there is no on_write() call.
-//   no device answering (absent or set_present(false)): NACK_ADDR after the address
+//   no device answering (absent, set_present(false) or !answers()): NACK_ADDR after the address
 //               byte: the clock advances by write_ns(t, 0) (START, address, STOP,
 //               tBUF, gap), nothing reaches a device, read bytes are 0xFF.
 //   a device refusing a write (on_write() false): NACK_DATA, charged as if all bytes
@@ -46,6 +46,10 @@ void SimI2cBus::set_present(uint8_t addr, bool present) {
   }
 }
 
+bool SimI2cBus::answering(const Slot* s) {
+  return s != nullptr && s->present && s->dev != nullptr && s->dev->answers();
+}
+
 SimI2cBus::Slot* SimI2cBus::find(uint8_t addr) {
   for (Slot& s : slots_) {
     if (s.addr == addr) {
@@ -60,7 +64,7 @@ hal::I2cStatus SimI2cBus::write(uint8_t addr, const uint8_t* data, size_t n) {
   Slot* s = find(addr);
   hal::I2cStatus st = hal::I2cStatus::OK;
   uint64_t dur = 0;
-  if (s == nullptr || !s->present || s->dev == nullptr) {
+  if (!answering(s)) {
     st = hal::I2cStatus::NACK_ADDR;
     dur = drivers::write_ns(timing_, 0);
     bytes_ += 1;
@@ -99,7 +103,7 @@ hal::I2cStatus SimI2cBus::write_read(uint8_t addr, const uint8_t* w, size_t wn, 
   Slot* s = find(addr);
   hal::I2cStatus st = hal::I2cStatus::OK;
   uint64_t dur = 0;
-  if (s == nullptr || !s->present || s->dev == nullptr) {
+  if (!answering(s)) {
     st = hal::I2cStatus::NACK_ADDR;
     dur = drivers::write_ns(timing_, 0);
     for (size_t i = 0; i < rn; ++i) {

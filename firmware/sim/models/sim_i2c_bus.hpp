@@ -32,7 +32,8 @@ class SimI2cBus : public hal::I2cBus {
   SimI2cBus(SimClock& clock, drivers::BusTiming timing = drivers::BusTiming());
 
   void attach(uint8_t addr, I2cDevice* dev);
-  // A device that is not present NACKs its address (unplugged, unpowered).
+  // A device that is not present (unplugged), or does not answer (I2cDevice::answers(),
+  // unpowered), NACKs its address.
   void set_present(uint8_t addr, bool present);
   void set_timing(const drivers::BusTiming& t) { timing_ = t; }
   const drivers::BusTiming& timing() const { return timing_; }
@@ -59,6 +60,7 @@ class SimI2cBus : public hal::I2cBus {
     bool present;
   };
   Slot* find(uint8_t addr);
+  static bool answering(const Slot* s);
   // Advances the clock by the transaction's bus time, counts it, and logs it.
   void finish(uint64_t t0, uint64_t dur, uint8_t addr, hal::I2cStatus st, const uint8_t* w, size_t wn,
               const uint8_t* r, size_t rn, bool is_read);
