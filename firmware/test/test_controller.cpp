@@ -220,6 +220,57 @@ TEST_CASE("controller: in TWIN the watchdog reports a lost twin link") {
   CHECK_FALSE(r.has_fault(FaultCode::WATCHDOG));
 }
 
+TEST_CASE("controller: motors not ready (a motor board down): all off, no stall, resume from the measured positions") {
+  Rig r;
+  r.step();
+  REQUIRE(r.ctl.set_mode(Mode::POSITION, r.now, r.motors) == Error::NONE);
+  r.targets(12000);
+  for (int k = 0; k < 10; ++k) {
+    r.step();
+  }
+  REQUIRE_EQ(r.motors.last.target_um[0], 7000);
+  REQUIRE(r.motors.last.effort[0] > 0);
+  // Down for 40 steps (longer than the 25-step stall time) while the host goes on
+  // asking for 12 mm and the joints sag to 4 mm: nothing driven, no stall.
+  r.ctl.set_motors_ready(false);
+  for (int k = 0; k < 40; ++k) {
+    r.targets(12000);
+    for (uint8_t i = 0; i < kJoints; ++i) {
+      r.pos[i] = static_cast<int16_t>(5000 - 25 * k);
+    }
+    r.step();
+    REQUIRE(all_zero(r.motors.last));
+    CHECK(r.motors.last.mode == Mode::POSITION);
+  }
+  CHECK(r.ctl.mode() == Mode::POSITION);
+  CHECK_FALSE(r.has_fault(FaultCode::STALL));
+  CHECK_EQ(r.ctl.disabled(), 0);
+  // Ready: the targets start where the joints are, no effort jump.
+  r.ctl.set_motors_ready(true);
+  r.step();
+  const int16_t p = r.pos[0];
+  for (uint8_t i = 0; i < kJoints; ++i) {
+    CHECK_EQ(r.motors.last.target_um[i], p);
+    CHECK_EQ(r.motors.last.effort[i], 0);
+  }
+  // The next target moves on from there, slewed.
+  r.targets(12000);
+  r.step();
+  CHECK_EQ(r.motors.last.target_um[0], p + 200);
+  CHECK_EQ(r.motors.last.effort[0], 80);  // 0.2 mm x 400 permille/mm
+  // Not ready in IDLE: nothing to resume; entering POSITION starts from the joints.
+  r.ctl.set_motors_ready(false);
+  REQUIRE(r.ctl.set_mode(Mode::IDLE, r.now, r.motors) == Error::NONE);
+  r.step();
+  r.ctl.set_motors_ready(true);
+  r.pos[0] = 8000;
+  r.step();
+  REQUIRE(r.ctl.set_mode(Mode::POSITION, r.now, r.motors) == Error::NONE);
+  r.step();
+  CHECK_EQ(r.motors.last.target_um[0], 8000);
+  CHECK_EQ(r.motors.last.effort[0], 0);
+}
+
 TEST_CASE("controller: a stalled joint is switched off and named") {
   Rig r;
   r.step();

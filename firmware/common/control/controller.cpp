@@ -68,6 +68,8 @@ void Controller::reset() {
   disabled_ = 0;
   wd_tripped_ = false;
   have_pos_ = false;
+  motors_ready_ = true;
+  resume_ = false;
   n_events_ = 0;
 }
 
@@ -101,16 +103,8 @@ Error Controller::set_mode(Mode m, uint32_t now_us, MotorOutput& out) {
         return Error::BUSY;
       }
       if (mode_ == Mode::IDLE) {
-        // Start where the joints are, within the limits.
-        for (uint8_t i = 0; i < kJoints; ++i) {
-          Joint& j = j_[i];
-          const int16_t p = pos_[i];
-          const int16_t t = p < j.min_um ? j.min_um : (p > j.max_um ? j.max_um : p);
-          j.cmd_q8 = static_cast<int32_t>(t) * 256;
-          request_[i] = t;
-          j.pid.reset(p);
-          j.stall_steps = 0;
-        }
+        anchor();  // start where the joints are, within the limits
+        resume_ = false;
       } else {
         // Handover between sources: carry on from the commanded targets.
         for (uint8_t i = 0; i < kJoints; ++i) {
@@ -123,6 +117,18 @@ Error Controller::set_mode(Mode m, uint32_t now_us, MotorOutput& out) {
       return Error::NONE;
   }
   return Error::BAD_VALUE;
+}
+
+void Controller::anchor() {
+  for (uint8_t i = 0; i < kJoints; ++i) {
+    Joint& j = j_[i];
+    const int16_t p = pos_[i];
+    const int16_t t = p < j.min_um ? j.min_um : (p > j.max_um ? j.max_um : p);
+    j.cmd_q8 = static_cast<int32_t>(t) * 256;
+    request_[i] = t;
+    j.pid.reset(p);
+    j.stall_steps = 0;
+  }
 }
 
 bool Controller::set_targets(proto::Port source, const int16_t (&target_um)[kJoints], uint32_t now_us) {
@@ -242,6 +248,14 @@ void Controller::step(const int16_t (&position_um)[kJoints], uint16_t valid, uin
   }
   if (wd_tripped_ && watchdog_stop_) {
     run = false;
+  }
+  // A motor board not set up: everything off; back up, start again from here.
+  if (!motors_ready_) {
+    resume_ = resume_ || active();
+    run = false;
+  } else if (run && resume_) {
+    anchor();
+    resume_ = false;
   }
 
   const uint16_t live = static_cast<uint16_t>(valid & ~disabled_);

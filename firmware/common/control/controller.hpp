@@ -7,7 +7,8 @@
 //   - the command watchdog (hold or stop, and a fault, when targets stop coming),
 //   - stall detection (saturated effort without motion: that motor off, a fault),
 //   - ADC faults (a reading out of range or missing: that motor off, a fault),
-//   - a position guard: past a limit, a motor is never driven further outward.
+//   - a position guard: past a limit, a motor is never driven further outward,
+//   - the motor boards: while one is not set up, every motor off.
 // PID (control/pid.hpp) runs between the slew limit and the guard.
 #pragma once
 
@@ -68,11 +69,17 @@ class Controller {
   bool set_targets(proto::Port source, const int16_t (&target_um)[kJoints], uint32_t now_us);
   // Cuts every motor now (writes the command at once) and latches ESTOP.
   void estop(MotorOutput& out);
-  // A fault found outside the step (I2C errors of a motor board): latched and
+  // A fault found outside the step (a motor board lost): latched and
   // reported; a joint other than kNoJoint is switched off until the fault is cleared.
   void raise(proto::FaultCode code, uint8_t joint, int32_t detail);
   // Clears latched faults (bit per FaultCode) and re-enables the joints they disabled.
   void clear_faults(uint16_t mask);
+  // False while a motor board is not set up (the caller reports MOTOR_BOARD_LOST):
+  // every effort 0, in any mode. Once ready again, POSITION and TWIN resume from the
+  // measured positions, as entering them from IDLE does, so nothing jumps; no
+  // FAULT_CLEAR is needed (the fault stays latched for the host to see).
+  void set_motors_ready(bool ready) { motors_ready_ = ready; }
+  bool motors_ready() const { return motors_ready_; }
 
   // One control step on positions in um; bit j of `valid` says joint j was read this
   // cycle. Writes one MotorCommand.
@@ -95,6 +102,8 @@ class Controller {
 
  private:
   void cut(MotorOutput& out);
+  // Commanded and requested targets to the measured positions (within the limits).
+  void anchor();
   void latch(proto::FaultCode code, uint8_t joint, int32_t detail);
   void disable(uint8_t joint, proto::FaultCode code, int32_t detail);
 
@@ -125,6 +134,8 @@ class Controller {
   bool watchdog_stop_ = false;
   bool wd_tripped_ = false;
   bool have_pos_ = false;
+  bool motors_ready_ = true;
+  bool resume_ = false;  // held off while active: anchor before running again
   uint16_t stall_limit_steps_ = 125;
   int16_t stall_motion_um_ = 200;
   FaultEvent events_[8];
