@@ -29,9 +29,15 @@ class MotorOutput {
   virtual bool flush_step() = 0;
   // True while registers changed by write() have not all been sent.
   virtual bool flush_pending() const = 0;
-  // Joints whose driver keeps failing on the bus (bit per joint); the supervisor
-  // switches them off with an I2C_ERROR fault.
-  virtual uint16_t failed_joints() const { return 0; }
+  // Motor boards that are not set up (bit per board): lost power, reset, or not
+  // answering. While any is, the driver drives nothing and sets it up again; the
+  // supervisor reports MOTOR_BOARD_LOST and holds every motor off.
+  virtual uint8_t boards_down() const { return 0; }
+  // MOTOR_BOARD_LOST's detail for a board that went down (see protocol/tilde.yaml).
+  virtual int32_t board_fault(uint8_t board) const {
+    (void)board;
+    return 0;
+  }
 
  protected:
   ~MotorOutput() = default;

@@ -35,6 +35,7 @@ void App::begin(uint32_t now_us) {
   apply_config();
   controller_.set_mode(Mode::IDLE, now_us, motors_);
   boot_twin_ = config_.twin_enable != 0U;
+  boards_reported_ = 0;
   ignored_targets_ = 0;
   next_cycle_us_ = now_us;
   cycle_us_ = now_us;
@@ -189,14 +190,19 @@ void App::control_step(uint32_t now_us) {
     const int32_t um = config_.pos_offset_um[i] + ((static_cast<int32_t>(adc_.counts(i)) * scale_q10_[i] + 512) >> 10);
     pos[i] = static_cast<int16_t>(um > 32767 ? 32767 : (um < -32768 ? -32768 : um));
   }
-  controller_.step(pos, adc_.valid_mask(), now_us, motors_);
-  // A motor board that keeps failing: its joints off, with a fault.
-  const uint16_t failed = motors_.failed_joints();
-  for (uint8_t i = 0; i < kJoints; ++i) {
-    if ((failed & (1U << i)) != 0U && (controller_.disabled() & (1U << i)) == 0U) {
-      controller_.raise(proto::FaultCode::I2C_ERROR, i, 0);
+  // A motor board not set up (lost power, reset, not answering): reported once per
+  // loss, naming it, and every motor off until the driver has set it up again. A
+  // loss lasts several steps (the setup is one transaction per step), so none is missed.
+  const uint8_t down = motors_.boards_down();
+  const uint8_t fresh = static_cast<uint8_t>(down & static_cast<uint8_t>(~boards_reported_));
+  for (uint8_t b = 0; b < 8U; ++b) {
+    if ((fresh & (1U << b)) != 0U) {
+      controller_.raise(proto::FaultCode::MOTOR_BOARD_LOST, control::kNoJoint, motors_.board_fault(b));
     }
   }
+  boards_reported_ = down;
+  controller_.set_motors_ready(down == 0U);
+  controller_.step(pos, adc_.valid_mask(), now_us, motors_);
   if (boot_twin_) {
     boot_twin_ = false;
     controller_.set_mode(Mode::TWIN, now_us, motors_);

@@ -106,6 +106,7 @@ class App {
   bool dirty_ = false;
   bool bus_changed_ = true;
   bool boot_twin_ = false;  // TWIN_ENABLE stored: enter TWIN once positions are in
+  uint8_t boards_reported_ = 0;  // motor boards down at the last step (MOTOR_BOARD_LOST sent)
   uint32_t ignored_targets_ = 0;
   int32_t scale_q10_[kJoints] = {};  // um per count, Q10
   // Fixed-rate loop.

@@ -1,6 +1,7 @@
 #include "deltahand/deltahand_config.hpp"
 
 #include "drivers/bus_time.hpp"
+#include "drivers/motor_bank.hpp"
 #include "protocol/param_check.hpp"
 #include "protocol/wire.hpp"
 #include "storage/record.hpp"
@@ -53,7 +54,10 @@ uint32_t cycle_bus_us(uint16_t i2c_khz) {
   // Per joint: the ADC read (pointer, repeated START, 2 bytes), the next conversion's
   // start (pointer + config word), and the motor's PWM OFF registers (pointer + 2).
   const uint32_t per_joint_ns = drivers::write_read_ns(t, 1, 2) + drivers::write_ns(t, 3) + drivers::write_ns(t, 3);
-  return (per_joint_ns * kJoints + 999U) / 1000U;
+  // Plus the motor boards' health check, a MODE1 read every kCheckSteps cycles, as the
+  // share of it each cycle carries (the loop absorbs the odd long cycle without losing one).
+  const uint32_t check_ns = drivers::write_read_ns(t, 1, 1) / drivers::MotorBank::kCheckSteps;
+  return (per_joint_ns * kJoints + check_ns + 999U) / 1000U;
 }
 
 namespace {

@@ -57,8 +57,8 @@ proto::Error config_get(const Config& c, uint16_t param, uint8_t index, int32_t&
 // is unchanged and `detail` names the limit involved.
 proto::Error config_set(Config& c, uint16_t param, uint8_t index, int32_t value, uint16_t& detail);
 
-// Worst-case bus time of one control cycle at i2c_khz (12 ADC reads and every motor's
-// PWM registers), from the bus-time model, in us.
+// Bus time of one control cycle at i2c_khz (12 ADC reads, every motor's PWM
+// registers, the motor boards' health check), from the bus-time model, in us.
 uint32_t cycle_bus_us(uint16_t i2c_khz);
 
 // Persistence: one versioned, CRC-checked record.

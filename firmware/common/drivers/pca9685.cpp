@@ -7,10 +7,21 @@ namespace {
 constexpr uint8_t kMode1Sleep = 0x10;
 constexpr uint8_t kMode1Ai = 0x20;
 constexpr uint8_t kMode2Outdrv = 0x04;  // totem-pole outputs
+static_assert(Pca9685::kMode1SetUp == kMode1Ai, "set up: awake with auto-increment, nothing else");
 constexpr uint8_t kFullBit = 0x10;      // bit 4 of LEDn_ON_H / LEDn_OFF_H
 
+// The setup sequence's steps, in order (Pca9685::phase_).
+constexpr uint8_t kPhaseNone = 0;
+constexpr uint8_t kPhaseAllOff = 1;
+constexpr uint8_t kPhaseSleep = 2;
+constexpr uint8_t kPhasePrescale = 3;
+constexpr uint8_t kPhaseMode2 = 4;
+constexpr uint8_t kPhaseLeds = 5;
+constexpr uint8_t kPhaseWake = 6;
+constexpr uint8_t kPhaseVerify = 7;
+
 // PRE_SCALE = round(25 MHz / (4096 * hz)) - 1, within the chip's 3..255. Called from
-// begin() only (one division at boot, none per cycle).
+// start_setup() only (at boot and when a chip is set up again, never per cycle).
 uint8_t prescale_for(uint16_t pwm_hz) {
   if (pwm_hz == 0U) {
     return 255;
@@ -37,7 +48,7 @@ Pca9685::Pca9685(hal::I2cBus& bus, uint8_t addr) : bus_(bus), addr_(addr) {
       set_duty(ch, 0);
     }
   }
-  invalidate();  // nothing is known of the chip until begin() or a flush
+  invalidate();  // nothing is known of the chip until it is set up or flushed
 }
 
 void Pca9685::set_duty(uint8_t channel, uint16_t duty) {
@@ -81,20 +92,12 @@ void Pca9685::invalidate() {
   }
 }
 
-hal::I2cStatus Pca9685::begin(uint16_t pwm_hz) {
-  invalidate();  // whatever happens below, the chip's LED registers are not trusted
-  const uint8_t sleep[2] = {kRegMode1, static_cast<uint8_t>(kMode1Sleep | kMode1Ai)};
-  const uint8_t prescale[2] = {kRegPrescale, prescale_for(pwm_hz)};
-  const uint8_t wake[2] = {kRegMode1, kMode1Ai};
-  const uint8_t mode2[2] = {kRegMode2, kMode2Outdrv};
-  const uint8_t* const steps[4] = {sleep, prescale, wake, mode2};
-  for (uint8_t k = 0; k < 4U; ++k) {
-    const hal::I2cStatus st = bus_.write(addr_, steps[k], 2);
-    if (st != hal::I2cStatus::OK) {
-      return st;
-    }
-  }
-  // Every output full off, from LED0_ON_L up, in writes of at most kMaxRun bytes.
+void Pca9685::start_setup(uint16_t pwm_hz) {
+  invalidate();  // whatever happens next, the chip's LED registers are not trusted
+  prescale_ = prescale_for(pwm_hz);
+  phase_ = kPhaseAllOff;
+  setup_error_ = hal::I2cStatus::OK;
+  // Every output off in the shadow: what the LED phase writes.
   for (uint8_t ch = 0; ch < kChannels; ++ch) {
     if ((levels_ & (1U << ch)) != 0U) {
       set_level(ch, false);
@@ -102,14 +105,58 @@ hal::I2cStatus Pca9685::begin(uint16_t pwm_hz) {
       set_duty(ch, 0);
     }
   }
-  while (dirty()) {
-    bool sent = false;
-    const hal::I2cStatus st = flush_step(sent);
-    if (st != hal::I2cStatus::OK) {
-      return st;
-    }
+}
+
+hal::I2cStatus Pca9685::write_reg(uint8_t reg, uint8_t value) {
+  const uint8_t msg[2] = {reg, value};
+  return bus_.write(addr_, msg, sizeof msg);
+}
+
+Pca9685::Setup Pca9685::setup_step() {
+  hal::I2cStatus st = hal::I2cStatus::OK;
+  bool sent = false;
+  switch (phase_) {
+    case kPhaseAllOff: st = write_reg(kRegAllLedOffH, kFullBit); break;
+    case kPhaseSleep: st = write_reg(kRegMode1, static_cast<uint8_t>(kMode1Sleep | kMode1Ai)); break;
+    case kPhasePrescale: st = write_reg(kRegPrescale, prescale_); break;
+    case kPhaseMode2: st = write_reg(kRegMode2, kMode2Outdrv); break;
+    case kPhaseLeds: st = flush_step(sent); break;
+    case kPhaseWake: st = write_reg(kRegMode1, kMode1SetUp); break;
+    case kPhaseVerify: st = read_mode1(); break;
+    default: return Setup::FAILED;  // not started
   }
-  return hal::I2cStatus::OK;
+  if (st != hal::I2cStatus::OK) {
+    setup_error_ = st;
+    phase_ = kPhaseNone;
+    return Setup::FAILED;
+  }
+  if (phase_ == kPhaseVerify) {
+    phase_ = kPhaseNone;
+    return set_up(mode1_) ? Setup::DONE : Setup::FAILED;
+  }
+  if (phase_ != kPhaseLeds || !dirty()) {
+    ++phase_;
+  }
+  return Setup::BUSY;
+}
+
+bool Pca9685::begin(uint16_t pwm_hz) {
+  start_setup(pwm_hz);
+  Setup r = Setup::BUSY;
+  while (r == Setup::BUSY) {
+    r = setup_step();
+  }
+  return r == Setup::DONE;
+}
+
+hal::I2cStatus Pca9685::read_mode1() {
+  const uint8_t reg = kRegMode1;
+  uint8_t v = 0;
+  const hal::I2cStatus st = bus_.write_read(addr_, &reg, 1, &v, 1);
+  if (st == hal::I2cStatus::OK) {
+    mode1_ = v;
+  }
+  return st;
 }
 
 bool Pca9685::dirty() const {

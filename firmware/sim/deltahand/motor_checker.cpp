@@ -51,7 +51,8 @@ void MotorChecker::write(const control::MotorCommand& cmd) {
   } else if (config_ != nullptr) {
     const deltahand::Config& c = *config_;
     const bool run = active(cmd.mode);
-    const bool slew = run && have_last_ && last_.mode == cmd.mode;
+    const bool down = boards_down() != 0U;
+    const bool slew = run && have_last_ && last_.mode == cmd.mode && !down && !last_down_;
     const long hz = c.control_hz != 0U ? static_cast<long>(c.control_hz) : 1L;
     const long max_step = static_cast<long>(c.slew_um_per_s) / hz + 2L;
     for (uint8_t j = 0; j < control::kJoints; ++j) {
@@ -83,9 +84,13 @@ void MotorChecker::write(const control::MotorCommand& cmd) {
       if (e != 0 && !run) {
         violation(j, "effort", e, mode_name(cmd.mode), 0);
       }
+      if (e != 0 && down) {
+        violation(j, "effort", e, "motor_board_down", 0);
+      }
     }
   }
   last_ = cmd;
+  last_down_ = boards_down() != 0U;
   have_last_ = true;
   if (inner_ != nullptr) {
     inner_->write(cmd);

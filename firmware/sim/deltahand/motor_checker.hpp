@@ -10,7 +10,10 @@
 //      SLEW_UM_PER_S / CONTROL_HZ + 2 um (rounding) per joint;
 //   3. |effort| <= MAX_EFFORT of the joint (itself <= 1000);
 //   4. effort 0 for every joint whose bit in `enabled` is clear, and for every joint
-//      in IDLE and ESTOP; the mode must be one the protocol defines.
+//      in IDLE and ESTOP; the mode must be one the protocol defines;
+//   5. effort 0 for every joint while the driver has a motor board down
+//      (boards_down() at the write); the slew check restarts after such a write (the
+//      supervisor resumes from the measured positions).
 // Violations are counted (one per broken rule per joint per write); the first one's
 // text is kept, URL-safe and without spaces, e.g.
 //   t_1234567us_j3_target_19500_above_max_19000
@@ -40,7 +43,8 @@ class MotorChecker final : public control::MotorOutput {
   void write(const control::MotorCommand& cmd) override;
   bool flush_step() override { return inner_ != nullptr && inner_->flush_step(); }
   bool flush_pending() const override { return inner_ != nullptr && inner_->flush_pending(); }
-  uint16_t failed_joints() const override { return inner_ != nullptr ? inner_->failed_joints() : 0U; }
+  uint8_t boards_down() const override { return inner_ != nullptr ? inner_->boards_down() : 0U; }
+  int32_t board_fault(uint8_t board) const override { return inner_ != nullptr ? inner_->board_fault(board) : 0; }
 
   uint64_t commands() const { return commands_; }
   uint64_t violations() const { return violations_; }
@@ -57,6 +61,7 @@ class MotorChecker final : public control::MotorOutput {
   const deltahand::Config* config_ = nullptr;
   control::MotorCommand last_{};
   bool have_last_ = false;
+  bool last_down_ = false;
   uint64_t commands_ = 0;
   uint64_t violations_ = 0;
   std::string first_ = "none";

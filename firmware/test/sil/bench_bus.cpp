@@ -7,7 +7,8 @@
 //   idle:    no changes (the ADC cycle alone)
 //
 // Per cycle: bus time of the ADC part (12 starts + 12 reads) and of the motor part
-// (the changed PCA9685 registers), transactions, bytes (address bytes included). The
+// (the changed PCA9685 registers, and the health check: a MODE1 read every
+// MotorBank::kCheckSteps cycles), transactions, bytes (address bytes included). The
 // bus-bound rate is 1e6 / total bus us. The rate the firmware's own schedule reaches
 // (conversion waits, CPU time, serial traffic included) is deltahand.control_hz, measured
 // on the App itself in the virtual DeltaHand (bench/deltahand.py).
@@ -138,7 +139,7 @@ struct Rig {
 
 Totals run(Scenario s) {
   Rig rig;
-  if (rig.motors.begin(board::kPwmHz) != tilde::hal::I2cStatus::OK) {
+  if (rig.motors.begin(board::kPwmHz) != 0U) {
     fprintf(stderr, "bench_bus: motor begin failed\n");
   }
   rig.bus.set_logging(true);

@@ -4,7 +4,9 @@
 #include <vector>
 
 #include "check.hpp"
+#include "deltahand/deltahand_config.hpp"
 #include "drivers/bus_time.hpp"
+#include "drivers/motor_bank.hpp"
 #include "models/sim_i2c_bus.hpp"
 
 using tilde::drivers::BusTiming;
@@ -159,4 +161,23 @@ TEST_CASE("sim bus: absent and unplugged devices NACK the address; a refusing de
   CHECK(bus.write(0x60, d, 2) == I2cStatus::NACK_DATA);
   CHECK_EQ(bus.transactions(), 4U);
   CHECK_EQ(bus.busy_ns(), clock.now_ns());
+}
+
+TEST_CASE("bus budget: a cycle is the 12 joints' traffic plus a share of the motor wings' MODE1 check") {
+  // Per joint an ADC read (1 + 2), a conversion start (3) and a PWM write (3); the
+  // health check reads one MODE1 (1 + 1) every MotorBank::kCheckSteps cycles.
+  BusTiming t;
+  const uint32_t joints_ns = 12U * (write_read_ns(t, 1, 2) + write_ns(t, 3) + write_ns(t, 3));
+  const uint32_t check_ns = write_read_ns(t, 1, 1) / tilde::drivers::MotorBank::kCheckSteps;
+  CHECK_EQ(check_ns, 98800U / 4U);
+  CHECK_EQ(tilde::deltahand::cycle_bus_us(400), (joints_ns + check_ns + 999U) / 1000U);
+  CHECK_EQ(tilde::deltahand::cycle_bus_us(400), 3792U);
+  // With 200 us of CPU: 250 Hz still fits a 4 ms period at 400 kHz, 251 Hz no longer.
+  tilde::deltahand::Config c;
+  tilde::deltahand::config_defaults(c);
+  uint16_t detail = 0;
+  CHECK(tilde::deltahand::config_set(c, tilde::proto::param::kControlHz, 0, 251, detail) ==
+        tilde::proto::Error::OUT_OF_RANGE);
+  CHECK_EQ(detail, tilde::proto::param::kI2cKhz);
+  CHECK(tilde::deltahand::config_set(c, tilde::proto::param::kControlHz, 0, 250, detail) == tilde::proto::Error::NONE);
 }

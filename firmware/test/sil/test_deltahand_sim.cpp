@@ -20,9 +20,11 @@ namespace {
 
 struct Sink final : control::MotorOutput {
   int writes = 0;
+  uint8_t down = 0;
   void write(const control::MotorCommand&) override { ++writes; }
   bool flush_step() override { return false; }
   bool flush_pending() const override { return false; }
+  uint8_t boards_down() const override { return down; }
 };
 
 uint64_t fixed_clock(void*) { return 1234000; }
@@ -88,6 +90,32 @@ TEST_CASE("motor checker: limits, slew, effort and disabled joints") {
   CHECK(k.commands() == 8);
   CHECK(sink.writes == 8);  // everything is forwarded
   CHECK(k.first() == "t_1234us_j3_slew_step_203_above_202");  // the first one is kept
+}
+
+TEST_CASE("motor checker: no effort while a motor board is down; the slew check restarts after") {
+  deltahand::Config c;
+  deltahand::config_defaults(c);
+  Sink sink;
+  sim::MotorChecker k(&fixed_clock, nullptr);
+  k.attach(&sink, &c);
+  control::MotorCommand m = command(proto::Mode::POSITION, 10000);
+  k.write(m);
+  sink.down = 0x2;
+  m.effort[7] = 1;
+  k.write(m);
+  CHECK(k.violations() == 1);
+  CHECK(k.first() == "t_1234us_j7_effort_1_motor_board_down_0");
+  m.effort[7] = 0;
+  m.target_um[0] = 12000;  // held off: targets are not slew-checked
+  k.write(m);
+  sink.down = 0;
+  m.target_um[0] = 9000;  // resumed from the measured position: a new start
+  k.write(m);
+  CHECK(k.violations() == 1);
+  m.target_um[0] = 9300;  // then slewed again
+  k.write(m);
+  CHECK(k.violations() == 2);
+  CHECK(k.boards_down() == 0);
 }
 
 TEST_CASE("file storage: erased when new, written through, read back by a new instance") {

@@ -45,14 +45,39 @@ struct Rig {
     }
     bus.set_logging(true);
     if (begin) {
-      CHECK(bank.begin(board::kPwmHz) == I2cStatus::OK);
+      CHECK_EQ(bank.begin(board::kPwmHz), 0);
       bus.clear_log();
     }
   }
+  // Flushes until nothing is pending; returns the writes made (the health check's
+  // MODE1 reads, one every MotorBank::kCheckSteps write() calls, are left out).
   int flush_all() {
+    const size_t before = bus.log().size();
     int n = 0;
     while (bank.flush_step() && n < 1000) {
       ++n;
+    }
+    int writes = 0;
+    for (size_t i = before; i < bus.log().size(); ++i) {
+      writes += bus.log()[i].is_read ? 0 : 1;
+    }
+    return writes;
+  }
+  // The bus log without the health check's reads.
+  std::vector<tilde::sim::I2cRecord> writes() const {
+    std::vector<tilde::sim::I2cRecord> w;
+    for (const auto& r : bus.log()) {
+      if (!r.is_read) {
+        w.push_back(r);
+      }
+    }
+    return w;
+  }
+  // Transactions to `addr` in the log.
+  int to(uint8_t addr) const {
+    int n = 0;
+    for (const auto& r : bus.log()) {
+      n += r.addr == addr ? 1 : 0;
     }
     return n;
   }
@@ -77,14 +102,17 @@ double expected_drive(int e) {
 
 TEST_CASE("motor bank: begin() configures the three wings, every motor coasting") {
   Rig rig(false);
-  CHECK(rig.bank.begin(board::kPwmHz) == I2cStatus::OK);
-  CHECK_EQ(rig.bus.log().size(), 3U * 7U);
+  CHECK_EQ(rig.bank.boards_down(), 0x7);  // down until begin()
+  CHECK_EQ(rig.bank.begin(board::kPwmHz), 0);
+  CHECK_EQ(rig.bus.log().size(), 3U * 9U);  // the sequence per wing: see test_pca9685
   for (uint8_t b = 0; b < kMotorBoards; ++b) {
-    CHECK_EQ(rig.bus.log()[7U * b].addr, board::kMotorAddr[b]);
+    CHECK_EQ(rig.bus.log()[9U * b].addr, board::kMotorAddr[b]);
     CHECK_FALSE(rig.models[b].asleep());
     CHECK_EQ(rig.models[b].reg(0xFE), 3);
-    CHECK_EQ(rig.bank.board_failures(b), 0);
+    CHECK(rig.bank.board_up(b));
+    CHECK_EQ(rig.bank.losses(b), 0);
   }
+  CHECK_EQ(rig.bank.boards_down(), 0);
   for (uint8_t j = 0; j < kMotors; ++j) {
     CHECK_EQ(rig.drive(j), 0.0);
     CHECK_FALSE(rig.brake(j));
@@ -100,10 +128,10 @@ TEST_CASE("motor bank: one motor's changes, byte for byte (joint 2 = wing 0x60, 
   rig.bank.write(c);
   CHECK(rig.bank.flush_pending());
   CHECK_EQ(rig.flush_all(), 2);
-  REQUIRE_EQ(rig.bus.log().size(), 2U);
-  CHECK_EQ(rig.bus.log()[0].addr, 0x60);
-  CHECK(rig.bus.log()[0].written == Bytes({0x29, 0x08}));              // LED8_OFF_H
-  CHECK(rig.bus.log()[1].written == Bytes({0x31, 0x00}));  // LED10_OFF_H: the level flips by one byte
+  REQUIRE_EQ(rig.writes().size(), 2U);
+  CHECK_EQ(rig.writes()[0].addr, 0x60);
+  CHECK(rig.writes()[0].written == Bytes({0x29, 0x08}));              // LED8_OFF_H
+  CHECK(rig.writes()[1].written == Bytes({0x31, 0x00}));  // LED10_OFF_H: the level flips by one byte
   CHECK_EQ(rig.drive(2), 0.5);
   CHECK_EQ(rig.bank.duty(2), 2048);
   CHECK_EQ(rig.bank.direction(2), 1);
@@ -118,8 +146,8 @@ TEST_CASE("motor bank: one motor's changes, byte for byte (joint 2 = wing 0x60, 
   c.effort[2] = 600;
   rig.bank.write(c);
   CHECK_EQ(rig.flush_all(), 1);
-  REQUIRE_EQ(rig.bus.log().size(), 1U);
-  CHECK(rig.bus.log()[0].written == Bytes({0x28, 0x99, 0x09}));
+  REQUIRE_EQ(rig.writes().size(), 1U);
+  CHECK(rig.writes()[0].written == Bytes({0x28, 0x99, 0x09}));
   CHECK_EQ(rig.drive(2), 2457.0 / 4096.0);
 
   // Reverse at 500: the PWM's OFF bytes, then IN2 up and IN1 down by their OFF_H bytes
@@ -128,19 +156,22 @@ TEST_CASE("motor bank: one motor's changes, byte for byte (joint 2 = wing 0x60, 
   c.effort[2] = -500;
   rig.bank.write(c);
   CHECK_EQ(rig.flush_all(), 3);
-  REQUIRE_EQ(rig.bus.log().size(), 3U);
-  CHECK(rig.bus.log()[0].written == Bytes({0x28, 0x00, 0x08}));  // LED8_OFF_L/H: 2048
-  CHECK(rig.bus.log()[1].written == Bytes({0x2D, 0x00}));        // LED9_OFF_H (IN2 high)
-  CHECK(rig.bus.log()[2].written == Bytes({0x31, 0x10}));        // LED10_OFF_H (IN1 low)
+  REQUIRE_EQ(rig.writes().size(), 3U);
+  CHECK(rig.writes()[0].written == Bytes({0x28, 0x00, 0x08}));  // LED8_OFF_L/H: 2048
+  CHECK(rig.writes()[1].written == Bytes({0x2D, 0x00}));        // LED9_OFF_H (IN2 high)
+  CHECK(rig.writes()[2].written == Bytes({0x31, 0x10}));        // LED10_OFF_H (IN1 low)
   CHECK_EQ(rig.drive(2), -0.5);
   CHECK_EQ(rig.bank.direction(2), -1);
 
-  // The same command again: nothing to send.
+  // The same command again: nothing to write (this 4th write() brings a health check).
   rig.bus.clear_log();
   rig.bank.write(c);
+  CHECK_EQ(rig.flush_all(), 0);
+  CHECK(rig.writes().empty());
+  REQUIRE_EQ(rig.bus.log().size(), 1U);
+  CHECK(rig.bus.log()[0].is_read);
   CHECK_FALSE(rig.bank.flush_pending());
   CHECK_FALSE(rig.bank.flush_step());
-  CHECK(rig.bus.log().empty());
 
   // Back to 0: coast (both inputs low, PWM full off).
   c.effort[2] = 0;
@@ -227,15 +258,15 @@ TEST_CASE("motor bank: flushes go round robin over the boards with changes") {
   rig.bank.write(c);
   CHECK_EQ(rig.flush_all(), 8);
   const uint8_t order[8] = {0x60, 0x61, 0x62, 0x60, 0x61, 0x62, 0x60, 0x60};
-  REQUIRE_EQ(rig.bus.log().size(), 8U);
+  REQUIRE_EQ(rig.writes().size(), 8U);
   for (size_t i = 0; i < 8; ++i) {
-    CHECK_EQ(rig.bus.log()[i].addr, order[i]);
+    CHECK_EQ(rig.writes()[i].addr, order[i]);
   }
   // Board 0's runs, lowest first.
-  CHECK(rig.bus.log()[0].written == Bytes({0x11, 0x08}));
-  CHECK(rig.bus.log()[3].written == Bytes({0x19, 0x00}));  // LED4_OFF_H
-  CHECK(rig.bus.log()[6].written == Bytes({0x29, 0x08}));
-  CHECK(rig.bus.log()[7].written == Bytes({0x31, 0x00}));  // LED10_OFF_H
+  CHECK(rig.writes()[0].written == Bytes({0x11, 0x08}));
+  CHECK(rig.writes()[3].written == Bytes({0x19, 0x00}));  // LED4_OFF_H
+  CHECK(rig.writes()[6].written == Bytes({0x29, 0x08}));
+  CHECK(rig.writes()[7].written == Bytes({0x31, 0x00}));  // LED10_OFF_H
   for (uint8_t j = 0; j < kMotors; ++j) {
     CHECK_EQ(rig.drive(j), expected_drive(c.effort[j]));
   }
@@ -262,64 +293,162 @@ TEST_CASE("motor bank: every motor changing: all 12 bridges driven as commanded"
   }
 }
 
-TEST_CASE("motor bank: a board that fails: counted, one retry per write(), others served, resync") {
+TEST_CASE("motor bank: the health check reads one wing's MODE1 every kCheckSteps writes, wings in turn") {
+  Rig rig;
+  const MotorCommand idle = command(Mode::IDLE);
+  std::vector<uint8_t> order;
+  for (int k = 1; k <= 6 * MotorBank::kCheckSteps; ++k) {
+    rig.bus.clear_log();
+    rig.bank.write(idle);
+    rig.flush_all();
+    CHECK_EQ(rig.bus.log().size(), k % MotorBank::kCheckSteps == 0 ? 1U : 0U);
+    for (const auto& r : rig.bus.log()) {
+      CHECK(r.is_read);
+      CHECK(r.written == Bytes({0x00}));  // MODE1
+      CHECK(r.read == Bytes({0x20}));
+      order.push_back(r.addr);
+    }
+  }
+  CHECK(order == Bytes({0x60, 0x61, 0x62, 0x60, 0x61, 0x62}));
+  CHECK_EQ(rig.bank.boards_down(), 0);
+}
+
+TEST_CASE("motor bank: a wing power-cycled while driving: told by MODE1, every motor off, set up again, driven") {
   Rig rig;
   MotorCommand c = command();
   for (uint8_t j = 0; j < kMotors; ++j) {
-    c.effort[j] = 400;
+    c.effort[j] = static_cast<int16_t>(j % 2U == 0U ? 400 : -400);
   }
-  rig.bus.set_present(0x61, false);
-  for (uint8_t n = 1; n <= 4; ++n) {
-    rig.bus.clear_log();
-    c.effort[0] = static_cast<int16_t>(400 + n);  // something new on the good boards too
-    c.effort[2] = static_cast<int16_t>(400 + n);
-    rig.bank.write(c);
-    rig.flush_all();
-    CHECK_EQ(rig.bank.board_failures(0), 0);
-    CHECK_EQ(rig.bank.board_failures(1), n);
-    CHECK_EQ(rig.bank.board_failures(2), 0);
-    CHECK(rig.bank.last_error(1) == I2cStatus::NACK_ADDR);
-    int to_dead = 0;
-    for (const auto& r : rig.bus.log()) {
-      to_dead += r.addr == 0x61 ? 1 : 0;
-    }
-    CHECK_EQ(to_dead, 1);                      // one try per control step, no NACK storm
-    CHECK_FALSE(rig.bank.flush_pending());     // the dead board waits for the next write()
-    CHECK_EQ(rig.drive(0), expected_drive(400 + n));
-    CHECK_EQ(rig.drive(2), expected_drive(400 + n));
-    // Joints 4..7 are on wing 0x61: reported once the failures reach kFailLimit.
-    CHECK_EQ(rig.bank.failed_joints(), n >= MotorBank::kFailLimit ? 0x00F0 : 0);
-  }
-  rig.bus.set_present(0x61, true);
-  rig.bus.clear_log();
   rig.bank.write(c);
   rig.flush_all();
-  CHECK_EQ(rig.bank.board_failures(1), 0);
-  CHECK_EQ(rig.bank.failed_joints(), 0);
-  // The whole LED block is rewritten (the chip's state was unknown): 30 + 30 + 4 bytes.
-  std::vector<size_t> sizes;
-  for (const auto& r : rig.bus.log()) {
-    if (r.addr == 0x61) {
-      sizes.push_back(r.written.size());
+  for (uint8_t j = 0; j < kMotors; ++j) {
+    REQUIRE_EQ(rig.drive(j), expected_drive(c.effort[j]));
+  }
+  // Wing 0x61 off and on between two transactions: no NACK, it is back in its
+  // power-on state (asleep: its motors stop; auto-increment off).
+  rig.models[1].set_powered(false);
+  rig.models[1].set_powered(true);
+  int writes = 0;
+  while (rig.bank.boards_down() == 0 && writes < 3 * MotorBank::kCheckSteps) {
+    c.effort[4] = static_cast<int16_t>(c.effort[4] + 10);  // joint 4 is on 0x61: writes go there
+    rig.bank.write(c);
+    rig.flush_all();
+    ++writes;
+  }
+  // Found by the check within one round of the three wings.
+  CHECK_LE(writes, 3 * MotorBank::kCheckSteps);
+  CHECK_EQ(rig.bank.boards_down(), 0x2);
+  CHECK_EQ(rig.bank.losses(1), 1);
+  CHECK_EQ(rig.bank.board_fault(1), 0x61 + 256 * 0x11);  // MODE1 read 0x11, the bus fine
+  // Down: every motor of the hand off (the other wings too), whatever is commanded;
+  // the wing is set up again, one transaction per write().
+  for (uint8_t j = 0; j < kMotors; ++j) {
+    CHECK_EQ(rig.drive(j), 0.0);
+  }
+  int steps = 0;
+  while (rig.bank.boards_down() != 0 && steps < 20) {
+    rig.bus.clear_log();
+    c.effort[4] = static_cast<int16_t>(c.effort[4] + 10);
+    rig.bank.write(c);
+    rig.flush_all();
+    ++steps;
+    CHECK_EQ(rig.to(0x61), 1);
+    for (uint8_t j = 0; j < kMotors; ++j) {
+      CHECK_EQ(rig.drive(j), 0.0);
+      CHECK_EQ(rig.bank.duty(j), 0);
     }
   }
-  CHECK(sizes == std::vector<size_t>({31, 31, 5}));
+  CHECK_EQ(steps, 9);  // the whole sequence (test_pca9685), verified by MODE1
+  CHECK_EQ(rig.models[1].reg(0x00), 0x20);
+  CHECK_EQ(rig.models[1].reg(0xFE), 3);
+  CHECK_EQ(rig.models[1].reg(0x01), 0x04);
+  CHECK_EQ(rig.bank.losses(1), 1);
+  // Up: driven again as commanded, on every wing.
+  rig.bank.write(c);
+  rig.flush_all();
   for (uint8_t j = 0; j < kMotors; ++j) {
     CHECK_EQ(rig.drive(j), expected_drive(c.effort[j]));
   }
 }
 
-TEST_CASE("motor bank: begin() with a wing missing returns its error and sets up the others") {
+TEST_CASE("motor bank: a wing with its supply off: lost at the first NACK, one retry per kRetrySteps, back when on") {
+  Rig rig;
+  MotorCommand c = command();
+  for (uint8_t j = 0; j < kMotors; ++j) {
+    c.effort[j] = 400;
+  }
+  rig.bank.write(c);
+  rig.flush_all();
+  rig.models[2].set_powered(false);
+  c.effort[0] = 500;  // joint 0 is on 0x62
+  rig.bank.write(c);
+  rig.bus.clear_log();
+  rig.flush_all();
+  CHECK_EQ(rig.bank.boards_down(), 0x4);
+  CHECK_EQ(rig.bank.board_fault(2), 0x62 + 65536 * 1);  // NACK_ADDR
+  // All off at once: one ALL_LED_OFF_H write to each wing still up.
+  CHECK_EQ(rig.drive(4), 0.0);
+  CHECK_EQ(rig.drive(2), 0.0);
+  int cuts = 0;
+  for (const auto& r : rig.bus.log()) {
+    cuts += r.written == Bytes({0xFD, 0x10}) ? 1 : 0;
+  }
+  CHECK_EQ(cuts, 2);
+  // Off for 4 * kRetrySteps writes: the setup tried at once, then every kRetrySteps,
+  // one NACK each (no NACK storm); nothing driven.
+  rig.bus.clear_log();
+  for (int k = 0; k < 4 * MotorBank::kRetrySteps; ++k) {
+    rig.bank.write(c);
+    rig.flush_all();
+    for (uint8_t j = 0; j < kMotors; ++j) {
+      REQUIRE_EQ(rig.drive(j), 0.0);
+    }
+  }
+  CHECK_EQ(rig.to(0x62), 1 + 3);
+  CHECK_EQ(rig.bank.losses(2), 1);  // one loss, however many retries
+  CHECK_EQ(rig.bank.board_fault(2), 0x62 + 65536 * 1);
+  // On again: set up at the next retry, then driven.
+  rig.models[2].set_powered(true);
+  int k = 0;
+  while (rig.bank.boards_down() != 0 && k < 2 * MotorBank::kRetrySteps) {
+    rig.bank.write(c);
+    rig.flush_all();
+    ++k;
+  }
+  CHECK_EQ(rig.bank.boards_down(), 0);
+  CHECK_LE(k, MotorBank::kRetrySteps + 9);
+  CHECK_EQ(rig.models[2].reg(0xFE), 3);
+  rig.bank.write(c);
+  rig.flush_all();
+  for (uint8_t j = 0; j < kMotors; ++j) {
+    CHECK_EQ(rig.drive(j), expected_drive(c.effort[j]));
+  }
+}
+
+TEST_CASE("motor bank: begin() with a wing missing: the others set up, the missing one down and retried") {
   Rig rig(false);
   rig.bus.set_present(0x62, false);
-  CHECK(rig.bank.begin(board::kPwmHz) == I2cStatus::NACK_ADDR);
+  CHECK_EQ(rig.bank.begin(board::kPwmHz), 0x4);
   CHECK_FALSE(rig.models[0].asleep());
   CHECK_FALSE(rig.models[1].asleep());
   CHECK(rig.models[2].asleep());
-  CHECK_EQ(rig.bank.board_failures(2), 1);
-  CHECK(rig.bank.last_error(2) == I2cStatus::NACK_ADDR);
+  CHECK_EQ(rig.bank.boards_down(), 0x4);
+  CHECK_EQ(rig.bank.losses(2), 1);
+  CHECK_EQ(rig.bank.board_fault(2), 0x62 + 65536 * 1);
   rig.bus.set_present(0x62, true);
-  CHECK(rig.bank.begin(board::kPwmHz) == I2cStatus::OK);
-  CHECK_EQ(rig.bank.board_failures(2), 0);
+  MotorCommand c = command();
+  c.effort[0] = 300;
+  int k = 0;
+  while (rig.bank.boards_down() != 0 && k < 2 * MotorBank::kRetrySteps) {
+    rig.bank.write(c);
+    rig.flush_all();
+    CHECK_EQ(rig.drive(0), 0.0);
+    ++k;
+  }
+  CHECK_EQ(k, MotorBank::kRetrySteps + 8);  // the retry waits kRetrySteps, then 9 steps
   CHECK_FALSE(rig.models[2].asleep());
+  rig.bank.write(c);
+  rig.flush_all();
+  CHECK_EQ(rig.drive(0), expected_drive(300));
+  CHECK_EQ(rig.bank.begin(board::kPwmHz), 0);
 }

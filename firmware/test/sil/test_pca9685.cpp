@@ -63,25 +63,30 @@ Bytes full_off_run(uint8_t first_byte, uint8_t n) {
 
 }  // namespace
 
-TEST_CASE("pca9685: begin(1600): sleep + AI, prescaler 3, wake, totem pole, all off in 30+30+4 bytes") {
+TEST_CASE("pca9685: begin(1600): all off, sleep + AI, prescaler 3, totem pole, LEDs off asleep, wake, MODE1 read") {
   Rig rig;
-  REQUIRE(rig.pca.begin(1600) == I2cStatus::OK);
+  REQUIRE(rig.pca.begin(1600));
   const auto& log = rig.bus.log();
-  REQUIRE_EQ(log.size(), 7U);
-  CHECK(log[0].written == Bytes({0x00, 0x30}));  // MODE1 = SLEEP | AI
-  CHECK(log[1].written == Bytes({0xFE, 0x03}));  // PRE_SCALE = round(25e6 / (4096 * 1600)) - 1
-  CHECK(log[2].written == Bytes({0x00, 0x20}));  // MODE1 = AI: awake
+  REQUIRE_EQ(log.size(), 9U);
+  CHECK(log[0].written == Bytes({0xFD, 0x10}));  // ALL_LED_OFF_H full off: one byte, any AI
+  CHECK(log[1].written == Bytes({0x00, 0x30}));  // MODE1 = SLEEP | AI
+  CHECK(log[2].written == Bytes({0xFE, 0x03}));  // PRE_SCALE = round(25e6 / (4096 * 1600)) - 1
   CHECK(log[3].written == Bytes({0x01, 0x04}));  // MODE2 = OUTDRV
-  CHECK(log[4].written == full_off_run(0, 30));   // LED0_ON_L .. LED7_ON_H
+  CHECK(log[4].written == full_off_run(0, 30));   // LED0_ON_L .. LED7_ON_H, still asleep
   CHECK(log[5].written == full_off_run(30, 30));  // LED7_OFF_L .. LED14_OFF_H
   CHECK(log[6].written == full_off_run(60, 4));   // LED15
+  CHECK(log[7].written == Bytes({0x00, 0x20}));  // MODE1 = AI: awake
+  CHECK(log[8].written == Bytes({0x00}));        // MODE1 read back
+  CHECK(log[8].read == Bytes({0x20}));
+  CHECK(log[8].is_read);
   CHECK_EQ(log[4].written.size(), 31U);
   CHECK_EQ(log[5].written[0], 0x24);
   CHECK_EQ(log[6].written[0], 0x42);
-  for (const auto& r : log) {
-    CHECK_EQ(r.addr, 0x60);
-    CHECK_FALSE(r.is_read);
+  for (size_t i = 0; i < log.size(); ++i) {
+    CHECK_EQ(log[i].addr, 0x60);
+    CHECK_EQ(log[i].is_read, i == 8U);
   }
+  CHECK_EQ(rig.pca.mode1(), 0x20);
   CHECK_EQ(rig.model.reg(0xFE), 3);
   CHECK_EQ(rig.model.reg(0x00), 0x20);
   CHECK_EQ(rig.model.reg(0x01), 0x04);
@@ -94,7 +99,71 @@ TEST_CASE("pca9685: begin(1600): sleep + AI, prescaler 3, wake, totem pole, all 
   bool sent = true;
   CHECK(rig.pca.flush_step(sent) == I2cStatus::OK);
   CHECK_FALSE(sent);
-  CHECK_EQ(rig.bus.log().size(), 7U);
+  CHECK_EQ(rig.bus.log().size(), 9U);
+}
+
+TEST_CASE("pca9685: a chip back from a power-on reset is told by MODE1, and set up again from there") {
+  Rig rig;
+  REQUIRE(rig.pca.begin(1600));
+  rig.pca.set_duty(8, 2048);
+  rig.pca.set_level(10, true);
+  REQUIRE_EQ(rig.flush_all(), 2);
+  REQUIRE_EQ(rig.model.duty(8), 2048);
+  REQUIRE(rig.pca.read_mode1() == I2cStatus::OK);
+  CHECK(Pca9685::set_up(rig.pca.mode1()));
+  CHECK(Pca9685::set_up(0xA0));  // RESTART is no sign of a reset
+
+  // Off: every transfer NACKs; on again: the power-on state.
+  rig.model.set_powered(false);
+  CHECK_EQ(rig.model.duty(8), 0);
+  CHECK(rig.pca.read_mode1() == I2cStatus::NACK_ADDR);
+  rig.model.set_powered(true);
+  CHECK(rig.model.asleep());
+  CHECK_EQ(rig.model.reg(0x00), 0x11);
+  CHECK_EQ(rig.model.reg(0xFE), 0x1E);
+  for (uint8_t ch = 0; ch < 16; ++ch) {
+    CHECK_EQ(rig.model.reg(static_cast<uint8_t>(0x09 + 4 * ch)), 0x10);  // full off
+  }
+  // The writes go on, into a chip asleep (nothing driven) with AI off: a run lands in
+  // its first register. LED8_OFF_H 0x10 -> 0x08 (duty 2048 from full off) is a single
+  // byte and lands: once awake, that channel would run at 50 %.
+  rig.pca.set_duty(8, 0);
+  bool sent = false;
+  REQUIRE(rig.pca.flush_step(sent) == I2cStatus::OK);
+  CHECK_EQ(rig.model.reg(0x29), 0x10);
+  rig.pca.set_duty(8, 2048);
+  REQUIRE(rig.pca.flush_step(sent) == I2cStatus::OK);
+  CHECK_EQ(rig.model.reg(0x29), 0x08);
+  CHECK_EQ(rig.model.duty(8), 0);
+  REQUIRE(rig.pca.read_mode1() == I2cStatus::OK);
+  CHECK_EQ(rig.pca.mode1(), 0x11);
+  CHECK_FALSE(Pca9685::set_up(rig.pca.mode1()));
+
+  // Set up again, one transaction per step, and no output on at any step (the LED
+  // registers are written before the wake).
+  rig.bus.clear_log();
+  rig.pca.start_setup(1600);
+  Pca9685::Setup r = Pca9685::Setup::BUSY;
+  int steps = 0;
+  while (r == Pca9685::Setup::BUSY && steps < 20) {
+    r = rig.pca.setup_step();
+    ++steps;
+    REQUIRE_EQ(rig.bus.log().size(), static_cast<size_t>(steps));
+    for (uint8_t ch = 0; ch < 16; ++ch) {
+      CHECK_EQ(rig.model.duty(ch), 0);
+    }
+  }
+  CHECK(r == Pca9685::Setup::DONE);
+  CHECK_EQ(steps, 9);
+  CHECK_EQ(rig.model.reg(0x00), 0x20);
+  CHECK_EQ(rig.model.reg(0x01), 0x04);
+  CHECK_EQ(rig.model.reg(0xFE), 3);
+  CHECK(rig.synced());
+  // Driving works again, as set.
+  rig.pca.set_duty(8, 2048);
+  rig.flush_all();
+  CHECK_EQ(rig.model.duty(8), 2048);
+  CHECK_EQ(rig.model.duty(9), 0);
 }
 
 TEST_CASE("pca9685: the prescaler: round(25 MHz / (4096 f)) - 1 within 3..255") {
@@ -104,15 +173,15 @@ TEST_CASE("pca9685: the prescaler: round(25 MHz / (4096 f)) - 1 within 3..255") 
   } cases[] = {{1600, 3}, {5000, 3}, {1000, 5}, {200, 30}, {50, 121}, {24, 253}, {10, 255}, {0, 255}};
   for (const auto& k : cases) {
     Rig rig;
-    REQUIRE(rig.pca.begin(k.hz) == I2cStatus::OK);
-    CHECK_EQ(rig.bus.log()[1].written[1], k.pre);
+    REQUIRE(rig.pca.begin(k.hz));
+    CHECK_EQ(rig.bus.log()[2].written[1], k.pre);
     CHECK_EQ(rig.model.reg(0xFE), k.pre);
   }
 }
 
 TEST_CASE("pca9685: a changed duty sends only its changed bytes") {
   Rig rig;
-  REQUIRE(rig.pca.begin(1600) == I2cStatus::OK);
+  REQUIRE(rig.pca.begin(1600));
   rig.bus.clear_log();
   // Channel 8 from full off (00 00 00 10) to 2000 (00 00 D0 07): OFF_L and OFF_H.
   rig.pca.set_duty(8, 2000);
@@ -144,7 +213,7 @@ TEST_CASE("pca9685: a changed duty sends only its changed bytes") {
 
 TEST_CASE("pca9685: runs merge over at most kMergeGap clean bytes, lowest run first") {
   Rig rig;
-  REQUIRE(rig.pca.begin(1600) == I2cStatus::OK);
+  REQUIRE(rig.pca.begin(1600));
   for (uint8_t ch = 0; ch < 4; ++ch) {
     rig.pca.set_duty(ch, 0x100);  // 00 00 00 01
   }
@@ -173,7 +242,7 @@ TEST_CASE("pca9685: runs merge over at most kMergeGap clean bytes, lowest run fi
 
 TEST_CASE("pca9685: a run stops at kMaxRun bytes; invalidate() rewrites all 64 LED bytes") {
   Rig rig;
-  REQUIRE(rig.pca.begin(1600) == I2cStatus::OK);
+  REQUIRE(rig.pca.begin(1600));
   rig.bus.clear_log();
   for (uint8_t ch = 0; ch < 16; ++ch) {
     rig.pca.set_duty(ch, static_cast<uint16_t>(0x201 + ch));  // 00 00 ch+1 02
@@ -204,7 +273,7 @@ TEST_CASE("pca9685: a run stops at kMaxRun bytes; invalidate() rewrites all 64 L
 
 TEST_CASE("pca9685: a failed write stays dirty and is resent") {
   Rig rig;
-  REQUIRE(rig.pca.begin(1600) == I2cStatus::OK);
+  REQUIRE(rig.pca.begin(1600));
   rig.bus.clear_log();
   rig.pca.set_duty(15, 1234);
   rig.bus.set_present(0x60, false);
@@ -221,21 +290,37 @@ TEST_CASE("pca9685: a failed write stays dirty and is resent") {
   CHECK_EQ(rig.model.duty(15), 1234);
 }
 
-TEST_CASE("pca9685: begin() returns the first error; a later begin() succeeds") {
+TEST_CASE("pca9685: begin() stops at the first error (or a wrong MODE1) and says why; a later one succeeds") {
   Rig rig;
   rig.bus.set_present(0x60, false);
-  CHECK(rig.pca.begin(1600) == I2cStatus::NACK_ADDR);
+  CHECK_FALSE(rig.pca.begin(1600));
+  CHECK(rig.pca.setup_error() == I2cStatus::NACK_ADDR);
   CHECK_EQ(rig.bus.log().size(), 1U);
   CHECK(rig.pca.dirty());
+  CHECK(rig.pca.setup_step() == Pca9685::Setup::FAILED);  // over until started again
+  CHECK_EQ(rig.bus.log().size(), 1U);
   rig.bus.set_present(0x60, true);
-  CHECK(rig.pca.begin(1600) == I2cStatus::OK);
+  CHECK(rig.pca.begin(1600));
+  CHECK(rig.pca.setup_error() == I2cStatus::OK);
   CHECK(rig.synced());
   CHECK_FALSE(rig.model.asleep());
+
+  // A chip that takes every byte but not its setup (here: a reset between the wake and
+  // the read back): FAILED, with the byte read.
+  rig.pca.start_setup(1600);
+  for (int k = 0; k < 8; ++k) {
+    REQUIRE(rig.pca.setup_step() == Pca9685::Setup::BUSY);
+  }
+  rig.model.set_powered(false);
+  rig.model.set_powered(true);
+  CHECK(rig.pca.setup_step() == Pca9685::Setup::FAILED);
+  CHECK(rig.pca.setup_error() == I2cStatus::OK);
+  CHECK_EQ(rig.pca.mode1(), 0x11);
 }
 
 TEST_CASE("pca9685: random duty changes: every write starts and ends on a changed byte, chip in sync") {
   Rig rig;
-  REQUIRE(rig.pca.begin(1600) == I2cStatus::OK);
+  REQUIRE(rig.pca.begin(1600));
   test_util::Rng rng(7);
   for (int round = 0; round < 300; ++round) {
     const int n = 1 + static_cast<int>(rng.next() % 6U);
