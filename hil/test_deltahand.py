@@ -137,6 +137,29 @@ def test_adc_faults_switch_their_joints_off(deltahand: DeltaHandRig, deltahand_d
     log.close()
 
 
+def test_a_motor_wing_that_loses_power_comes_back(deltahand: DeltaHandRig, deltahand_device: Device) -> None:
+    sim = deltahand.need_sim()
+    dev = deltahand_device
+    log = sc.StateLog(dev)
+    sc.enter_position(deltahand, dev)
+    sc.hold(deltahand, dev, [8000] * N, 0.5)
+    before = sim.stats()
+    sim.motor_off(1)  # the wing at 0x61 (joints 4..7): every motor of the hand stops
+    sc.hold(deltahand, dev, [12000] * N, 0.3)
+    lost = [f for f in log.faults if f.fault == m.FaultCode.MOTOR_BOARD_LOST]
+    assert [(f.joint, f.detail & 0xFF) for f in lost] == [(255, 0x61)]
+    assert all(d == 0 for d in sim.drives())
+    assert all(p < 9000 for p in sim.positions_um())
+    sim.motor_on(1)  # back in its power-on reset state: set up again, then it resumes
+    sc.hold(deltahand, dev, [12000] * N, 0.8)
+    assert all(abs(p - 12000) < 300 for p in sim.positions_um())
+    assert [f.fault for f in log.faults] == [m.FaultCode.MOTOR_BOARD_LOST]  # once, nothing else
+    after = sim.stats()
+    assert after.checker_violations == before.checker_violations == 0, after.checker_first
+    assert after.fault_flags & fault_bit(m.FaultCode.MOTOR_BOARD_LOST)  # latched for the host
+    log.close()
+
+
 def _adversarial_frames(rng: random.Random) -> bytes:
     kind = rng.randrange(6)
     seq = rng.randrange(0x10000)

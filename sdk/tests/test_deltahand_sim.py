@@ -212,6 +212,21 @@ def test_control_commands(hand: VirtualDeltaHand, tmp_path: Path) -> None:
     hand.run_us(20_000)
     assert int(hand.stats().raw["i2c_errors"]) == after  # answering again
 
+    # A motor wing's supply off: found by the firmware's MODE1 check (each wing every
+    # 48 ms) and retried every 100 ms; on again, set up from its power-on state.
+    lost = 1 << int(m.FaultCode.MOTOR_BOARD_LOST)
+    hand.motor_off(2)
+    hand.run_us(60_000)
+    s = hand.stats()
+    assert s.raw["motors_down"] == "4" and s.fault_flags & lost
+    assert int(s.raw["i2c_errors"]) > after
+    hand.motor_on(2)
+    hand.run_us(150_000)
+    s = hand.stats()
+    assert s.raw["motors_down"] == "0" and s.fault_flags & lost  # latched until cleared
+    hand.run_us(20_000)
+    assert hand.stats().raw["i2c_errors"] == s.raw["i2c_errors"]
+
     # block/unblock and load only shape the plants; their effect on a driven joint is
     # the firmware's business (stall tests). Here: accepted, traced, and bad input refused.
     hand.block(3, 12_000)
@@ -228,6 +243,8 @@ def test_control_commands(hand: VirtualDeltaHand, tmp_path: Path) -> None:
         "adc absent 3",
         "adc gone 0",
         "motor absent 0x63",
+        "motor gone 0",
+        "adc off 0",
         "place 0 -5",
         "run x",
         "time 5",
@@ -241,6 +258,7 @@ def test_control_commands(hand: VirtualDeltaHand, tmp_path: Path) -> None:
     ctl = [" ".join(e[1:]) for e in events if e[1] == "ctl"]
     assert ctl[:4] == ["ctl place 2 4321", "ctl pot open 7 5000", "ctl pot open 7 0", "ctl pot ok 7"]
     assert "ctl block 3 12000" in ctl and "ctl adc absent 1" in ctl
+    assert "ctl motor off 2" in ctl and "ctl motor on 2" in ctl
 
 
 def test_motor_checker_counts_every_command(hand: VirtualDeltaHand) -> None:

@@ -1,7 +1,8 @@
 # The virtual DeltaHand (firmware/sim/README.md): the real DeltaHand firmware core on
 # the chip models and actuator plants, behind ptys / TCP ports. Host only, no simavr.
 #   deltahand_sim [--host pty|tcp:PORT] [--twin pty|tcp:PORT|dev:PATH] [--control ...] ...
-#   tilde_tests_deltahand_sim   doctest of its pieces (firmware/test/sil/test_deltahand_sim.cpp);
+#   tilde_tests_deltahand_sim   doctest of its pieces (firmware/test/sil/test_deltahand_sim.cpp) and
+#                               of a motor wing's power cut (test_wing_power.cpp);
 #                               ctest: deltahand_sim_unit_tests
 add_library(deltahand_sim_core STATIC
   harness.cpp
@@ -25,7 +26,8 @@ target_link_libraries(deltahand_sim PRIVATE deltahand_sim_core)
 
 find_path(DOCTEST_INCLUDE doctest/doctest.h REQUIRED)
 add_executable(tilde_tests_deltahand_sim ${TILDE_ROOT}/firmware/test/native/main.cpp
-  ${TILDE_ROOT}/firmware/test/sil/test_deltahand_sim.cpp)
+  ${TILDE_ROOT}/firmware/test/sil/test_deltahand_sim.cpp
+  ${TILDE_ROOT}/firmware/test/sil/test_wing_power.cpp)
 target_compile_definitions(tilde_tests_deltahand_sim PRIVATE TILDE_TEST_DOCTEST)
 target_include_directories(tilde_tests_deltahand_sim PRIVATE ${DOCTEST_INCLUDE})
 target_compile_options(tilde_tests_deltahand_sim PRIVATE ${TILDE_WARNINGS})

@@ -120,7 +120,9 @@ void Board::power_on() {
     ads_[c] = Ads1015Model(source(c));
   }
   for (Pca9685Model& p : pca_) {
+    const bool on = p.powered();  // the wings' supply is not the MCU's
     p = Pca9685Model();
+    p.set_powered(on);
   }
   sample_drives();
   // The MCU's RAM: the firmware objects, the Serial1 buffers.
@@ -187,6 +189,14 @@ void Board::set_motor_present(uint8_t board_index, bool present) {
   motor_present_[board_index] = present;
   bus_.set_present(board::kMotorAddr[board_index], present);
 }
+
+void Board::set_motor_power(uint8_t board_index, bool on) {
+  advance_plants(clock_.now_ns());  // with the drives from before the change
+  pca_[board_index].set_powered(on);
+  sample_drives();
+}
+
+const drivers::MotorBank& Board::motors() const { return fw_->motors; }
 
 uint64_t Board::adc_conversions() const {
   uint64_t n = 0;

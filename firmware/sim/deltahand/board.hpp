@@ -94,6 +94,13 @@ class Board final : public deltahand::Observer {
   void set_motor_present(uint8_t board, bool present);
   bool adc_present(uint8_t chip) const { return adc_present_[chip]; }
   bool motor_present(uint8_t board) const { return motor_present_[board]; }
+  // A motor wing's supply (board 0..2): off, it NACKs everything and its bridges are
+  // dead; on again, its PCA9685 is in the power-on reset state. Kept across power_on().
+  void set_motor_power(uint8_t board, bool on);
+  bool motor_power(uint8_t board) const { return pca_[board].powered(); }
+  const Pca9685Model& motor_wing(uint8_t board) const { return pca_[board]; }
+  // The firmware's motor driver (for tests).
+  const drivers::MotorBank& motors() const;
 
   const deltahand::App& app() const;
   const MotorChecker& checker() const { return checker_; }

@@ -94,7 +94,7 @@ const char* app_mode_name(proto::Mode m) {
 constexpr const char* kHelp =
     "ok run <us> | time | pos | wiper | drive | block <j> <um> | unblock <j> | load <j> <per_s> [<rest_um>] | "
     "place <j> <um> | pot open <j> [<mv>] | pot ok <j> | adc absent|present <chip> | "
-    "motor absent|present <board> | reset | stats | help | quit";
+    "motor absent|present|off|on <board> | reset | stats | help | quit";
 
 }  // namespace
 
@@ -115,7 +115,7 @@ std::string Harness::stats_line() const {
            " checker_violations=%" PRIu64 " checker_first=%s passes=%" PRIu64 " idle_passes=%" PRIu64
            " resets=%" PRIu64 " storage_writes=%" PRIu64 " storage_errors=%" PRIu64
            " wall_s=%.3f speed=%.3f max_speed=%.3f rt_lag_events=%" PRIu64
-           " rt_lag_s=%.3f mode=%s app_mode=%s fault_flags=%u disabled=%u status=%u",
+           " rt_lag_s=%.3f mode=%s app_mode=%s fault_flags=%u disabled=%u status=%u motors_down=%u",
            time_ns() / 1000U, b.now_ns() / 1000U, app.control_steps(), n.control_steps, b.bus().busy_ns() / 1000U,
            b.bus().transactions(), n.i2c_errors, b.bus().bytes(), b.adc_conversions(), n.host_rx, n.host_tx, n.twin_rx, n.twin_tx,
            n.twin_rx_lost, host_->input_pending() + b.host_input_pending(),
@@ -126,7 +126,7 @@ std::string Harness::stats_line() const {
            busy_s_ > 0.0 ? static_cast<double>(busy_ns_) * 1e-9 / busy_s_ : 0.0, rt_lag_events_, rt_lag_s_,
            mode_name(o_.mode), app_mode_name(app.controller().mode()),
            static_cast<unsigned>(app.controller().fault_flags()), static_cast<unsigned>(app.controller().disabled()),
-           static_cast<unsigned>(app.status()));
+           static_cast<unsigned>(app.status()), static_cast<unsigned>(b.motors().boards_down()));
   return buf;
 }
 
@@ -245,19 +245,22 @@ bool Harness::handle(ControlChannel::Client& c, const std::string& line) {
   } else if (cmd == "adc" || cmd == "motor") {
     const bool adc = cmd == "adc";
     uint8_t chip = 0;
-    const bool absent = a.size() == 3 && a[1] == "absent";
-    const bool present = a.size() == 3 && a[1] == "present";
-    if ((!absent && !present) || !parse_chip(a[2], adc ? board::kAdcAddr : board::kMotorAddr, chip)) {
+    const std::string what = a.size() == 3 ? a[1] : "";
+    const bool absent = what == "absent";
+    const bool present = what == "present";
+    const bool power = !adc && (what == "off" || what == "on");  // the wing's supply
+    if ((!absent && !present && !power) || !parse_chip(a[2], adc ? board::kAdcAddr : board::kMotorAddr, chip)) {
       reply(adc ? "err usage: adc absent|present <chip 0..2 or 0x48..0x4a>"
-                : "err usage: motor absent|present <board 0..2 or 0x60..0x62>");
+                : "err usage: motor absent|present|off|on <board 0..2 or 0x60..0x62>");
     } else {
-      if (adc) {
+      if (power) {
+        b.set_motor_power(chip, what == "on");
+      } else if (adc) {
         b.set_adc_present(chip, present);
       } else {
         b.set_motor_present(chip, present);
       }
-      trace_.line(b.now_ns(), "ctl %s %s %u", cmd.c_str(), present ? "present" : "absent",
-                  static_cast<unsigned>(chip));
+      trace_.line(b.now_ns(), "ctl %s %s %u", cmd.c_str(), what.c_str(), static_cast<unsigned>(chip));
       reply("ok");
     }
   } else if (cmd == "reset" && a.size() == 1) {

@@ -195,6 +195,14 @@ class VirtualDeltaHand(SimProcess):
     def motor_present(self, board: int) -> None:
         self.command(f"motor present {_check_index('board', board, MOTOR_BOARDS)}")
 
+    def motor_off(self, board: int) -> None:
+        """Motor FeatherWing `board`'s supply off: it NACKs everything and its bridges are dead."""
+        self.command(f"motor off {_check_index('board', board, MOTOR_BOARDS)}")
+
+    def motor_on(self, board: int) -> None:
+        """The supply back on: the wing's PCA9685 comes up in its power-on reset state."""
+        self.command(f"motor on {_check_index('board', board, MOTOR_BOARDS)}")
+
     def reset(self) -> int:
         """Power-cycle the board (storage kept, actuators stay where they are); return the time."""
         return super().reset()
