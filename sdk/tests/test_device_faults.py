@@ -19,7 +19,7 @@ import pytest
 from pty_board import PtyBoard
 
 from tilde_sdk.device import Device, Received
-from tilde_sdk.errors import DisconnectedError, FaultError, NackError, WriteTimeoutError
+from tilde_sdk.errors import FAULT_REASONS, DisconnectedError, FaultError, NackError, WriteTimeoutError
 from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import VirtualDeltaHand, find_deltahand_binary
@@ -128,6 +128,10 @@ def test_fault_error_carries_code_joint_detail_and_reason() -> None:
     assert FaultError.flags_to_codes(e.fault_flags) == [m.FaultCode.STALL]
     e2 = FaultError(m.FaultCode.ESTOP, 255)
     assert e2.joint is None and str(e2).startswith("ESTOP: emergency stop")
+    lost = FaultError(m.FaultCode.MOTOR_BOARD_LOST, 255, 0x61 + 256 * 0x11)
+    assert lost.joint is None and "motor board 0x61: MODE1 read 0x11" in str(lost)
+    assert "no transfer (I2C status 1)" in str(FaultError(m.FaultCode.MOTOR_BOARD_LOST, 255, 0x62 + 65536))
+    assert all(code in FAULT_REASONS for code in m.FaultCode)  # every code has its words
     e3 = FaultError(77, reason="a new fault")
     assert e3.code == 77 and "fault 77: a new fault" in str(e3)
     with pytest.raises(FaultError):

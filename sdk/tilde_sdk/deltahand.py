@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .device import Device, Received
-from .errors import FAULT_REASONS, TildeError
+from .errors import FAULT_REASONS, TildeError, fault_detail_text
 from .protocol import messages as m
 
 if TYPE_CHECKING:
@@ -64,7 +64,8 @@ class FaultReport:
         where = ""
         if self.joint is not None:
             where = f" on joint {self.joint} (finger {self.joint // 3}, actuator {self.joint % 3})"
-        return f"{self.code.name}{where}: {self.reason}"
+        said = fault_detail_text(self.code, self.detail)
+        return f"{self.code.name}{where}: {self.reason}" + (f" [{said}]" if said else "")
 
 
 @dataclass(frozen=True)

@@ -120,12 +120,26 @@ FAULT_REASONS: dict[FaultCode, str] = {
     FaultCode.STALL: "the motor pushed at full effort without moving; it is switched off",
     FaultCode.ADC_RANGE: "the position reading is outside its valid range (open or shorted potentiometer?)",
     FaultCode.ADC_TIMEOUT: "an ADC stopped answering",
-    FaultCode.I2C_ERROR: "an I2C transfer failed (cable, pull-ups, a missing FeatherWing?)",
+    FaultCode.I2C_ERROR: "an I2C transfer failed (cable, pull-ups?)",
     FaultCode.ESTOP: "emergency stop requested",
     FaultCode.LOOP_OVERRUN: "the control loop missed its deadline",
     FaultCode.CALIBRATION_DEFAULTS: "stored configuration missing or corrupt; defaults are in use",
     FaultCode.TWIN_LINK_LOST: "no frame from the twin link within the watchdog time",
+    FaultCode.MOTOR_BOARD_LOST: (
+        "a motor FeatherWing stopped answering or came back reset (its supply?); every motor is off "
+        "until it is set up again, then the hand resumes by itself"
+    ),
 }
+
+
+def fault_detail_text(code: FaultCode | int, detail: int) -> str:
+    """What a fault's detail says, readable; "" when it says nothing more than the number."""
+    if code == FaultCode.MOTOR_BOARD_LOST:
+        addr, mode1, status = detail & 0xFF, (detail >> 8) & 0xFF, (detail >> 16) & 0xFF
+        if status:
+            return f"motor board 0x{addr:02X}: no transfer (I2C status {status})"
+        return f"motor board 0x{addr:02X}: MODE1 read 0x{mode1:02X}"
+    return ""
 
 NO_JOINT = 255  # FAULT.joint when no joint is involved
 
@@ -158,7 +172,8 @@ class FaultError(TildeError):
             reason = FAULT_REASONS.get(code, "unknown fault") if isinstance(code, FaultCode) else "unknown fault"
         name = code.name if isinstance(code, FaultCode) else f"fault {code}"
         where = f" on joint {joint}" if joint is not None else ""
-        super().__init__(f"{name}{where}: {reason} (detail {detail})")
+        said = fault_detail_text(code, detail)
+        super().__init__(f"{name}{where}: {reason} (detail {detail}{': ' + said if said else ''})")
         self.code = code
         self.joint = joint
         self.detail = detail
@@ -197,4 +212,5 @@ __all__ = [
     "ProtocolMismatchError",
     "TildeError",
     "WriteTimeoutError",
+    "fault_detail_text",
 ]
