@@ -304,7 +304,7 @@ messages:
 # the board and checked by the SDK before sending. per_joint parameters take an index.
 params:
   - {name: STATE_HZ, id: 1, boards: [deltahand], min: 0, max: 1000, default: 250, unit: Hz, doc: "JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream"}
-  - {name: CONTROL_HZ, id: 21, boards: [deltahand], min: 20, max: 500, default: 250, unit: Hz, doc: "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers) must fit its period by the bus-time model"}
+  - {name: CONTROL_HZ, id: 21, boards: [deltahand], min: 20, max: 500, default: 250, unit: Hz, doc: "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers, the motor boards' health check) must fit its period by the bus-time model"}
   - {name: I2C_KHZ, id: 22, boards: [deltahand], min: 100, max: 400, default: 400, unit: kHz, doc: "I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)"}
   - {name: SLIDERS_HZ, id: 5, boards: [telehand], min: 0, max: 2500, default: 1000, unit: Hz, doc: "SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream"}
   - {name: SLIDERS_TWIN_HZ, id: 6, boards: [telehand], min: 0, max: 2500, default: 500, unit: Hz, doc: "SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ"}

@@ -868,7 +868,7 @@ MESSAGES: dict[int, type[Message]] = {
 
 PARAMS: dict[int, ParamSpec] = {
     1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 250, "Hz", False, 'JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream'),
-    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, 'fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers) must fit its period by the bus-time model'),
+    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers, the motor boards' health check) must fit its period by the bus-time model"),
     22: ParamSpec("I2C_KHZ", 22, ('deltahand',), False, 100, 400, 400, "kHz", False, 'I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)'),
     5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream'),
     6: ParamSpec("SLIDERS_TWIN_HZ", 6, ('telehand',), False, 0, 2500, 500, "Hz", False, 'SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ'),
