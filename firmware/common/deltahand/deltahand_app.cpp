@@ -394,6 +394,9 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
         calibration_defaults_ = false;
       }
       controller_.clear_faults(c.mask);
+      if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::MOTOR_BOARD_LOST))) != 0U) {
+        boards_reported_ = 0;  // a wing still down is reported again at the next step
+      }
       host_.ack(f);
       break;
     }

@@ -125,6 +125,13 @@ TEST_CASE("wing power: cut mid-run in POSITION: one fault naming it, nothing dri
   CHECK_EQ(r.faults[0].detail, 0x61 + kNackAddr);
   CHECK((r.state.fault_flags & kLostBit) != 0U);
   CHECK(r.b.app().controller().mode() == proto::Mode::POSITION);  // still, held off
+  // Cleared while still down: the cause is there, so it is raised again at once.
+  r.send(proto::FaultClear{kLostBit});
+  r.slice();
+  REQUIRE_EQ(r.faults.size(), 2U);
+  CHECK_EQ(r.faults[1].detail, 0x61 + kNackAddr);
+  CHECK((r.state.fault_flags & kLostBit) != 0U);
+  CHECK(r.all_off());
 
   // On: the chip in its power-on state; set up at the next retry, nothing driven
   // meanwhile, then MODE1, PRE_SCALE and MODE2 as the setup writes them.
@@ -163,10 +170,17 @@ TEST_CASE("wing power: cut mid-run in POSITION: one fault naming it, nothing dri
   for (uint8_t j = 0; j < sim::Board::kJoints; ++j) {
     CHECK(r.pos_um(j) == doctest::Approx(13000).epsilon(0.01));
   }
-  CHECK_EQ(r.faults.size(), 1U);  // no stall, no watchdog: the one loss
+  CHECK_EQ(r.faults.size(), 2U);  // no stall, no watchdog: the one loss (and its re-raise)
   CHECK((r.state.fault_flags & kLostBit) != 0U);  // latched until the host clears it
   CHECK_EQ(r.b.checker().violations(), 0U);
   CHECK_EQ(r.b.motors().losses(kWing), 1);
+  // Cleared once it is up: gone for good.
+  r.send(proto::FaultClear{kLostBit});
+  for (int n = 0; n < 10; ++n) {
+    r.slice();
+  }
+  CHECK_EQ(r.state.fault_flags, 0U);
+  CHECK_EQ(r.faults.size(), 2U);
 }
 
 TEST_CASE("wing power: a glitch too short to NACK is told by MODE1 (0x11) and set up again") {
