@@ -132,7 +132,47 @@ TEST_CASE("feather bus: requestFrom short of bytes is ADC_TIMEOUT and never a re
   chip_fault(tilde::board::kAdcAddr[kChip], f, FaultCode::ADC_TIMEOUT, kChipJoints, true);
 }
 
-TEST_CASE("feather bus: a motor wing that NACKs is I2C_ERROR for its four joints") {
-  // Its outputs keep what they last got (nothing reaches the chip): not checked.
-  chip_fault(tilde::board::kMotorAddr[kBoard], end_code(2), FaultCode::I2C_ERROR, kBoardJoints, false);
+TEST_CASE("feather bus: a motor wing that NACKs is MOTOR_BOARD_LOST with every motor off until it comes back") {
+  Rig rig;
+  rig.boot();
+  rig.run_for_ms(100);
+  rig.set_mode(Mode::POSITION);
+  run_commanding(rig, 1000, 12000);
+  Wire.set_fault(tilde::board::kMotorAddr[kBoard], end_code(2));
+  run_commanding(rig, 300, 14000);
+  // While the wing is down, every motor the firmware can still reach is off (each finger has an
+  // actuator on every wing). The NACKing wing's own outputs keep what they last got: unreachable.
+  bool any_driven = false;
+  for (uint8_t j = 0; j < tilde::proto::kJoints; ++j) {
+    const bool on_lost_wing = (kBoardJoints & (1U << j)) != 0U;
+    any_driven = any_driven || (!on_lost_wing && rig.drive(j) != 0.0);
+  }
+  CHECK_FALSE(any_driven);
+  Wire.clear_faults();  // the wing answers again: it is set up and the hand moves on to 14 mm
+  run_commanding(rig, 800, 14000);
+
+  const Decoded d = rig.host();
+  CHECK_EQ(d.counters.errors(), 0U);
+  CHECK_EQ(rig.limit_violations(), 0U);
+  int raised = 0;
+  tilde::proto::Fault f;
+  for (const Frame& fr : d.frames) {
+    if (feather_test::unpack(fr, f) && f.fault == static_cast<uint8_t>(FaultCode::MOTOR_BOARD_LOST)) {
+      ++raised;
+      CHECK_EQ(f.detail & 0xFF, tilde::board::kMotorAddr[kBoard]);  // it names the wing
+    }
+  }
+  CHECK_EQ(raised, 1);
+  JointState js{};
+  REQUIRE(last_state(d, js));
+  CHECK_NE(js.fault_flags & bit(FaultCode::MOTOR_BOARD_LOST), 0U);  // latched until cleared
+  CHECK_EQ(js.mode, static_cast<uint8_t>(Mode::POSITION));
+  for (uint8_t j = 0; j < tilde::proto::kJoints; ++j) {
+    CHECK(rig.plant(j).position_mm() > 13.5);
+    CHECK(rig.plant(j).position_mm() < 14.5);
+  }
+  rig.fault_clear(bit(FaultCode::MOTOR_BOARD_LOST));
+  run_commanding(rig, 100, 14000);
+  REQUIRE(last_state(rig.host(), js));
+  CHECK_EQ(js.fault_flags, 0U);
 }

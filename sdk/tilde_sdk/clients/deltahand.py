@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from ..errors import FAULT_REASONS, TildeError
+from ..errors import FAULT_REASONS, TildeError, fault_detail_text
 from ..hand.limits import STROKE_MM
 from ..link.device import Device, Received
 from ..protocol import messages as m
@@ -49,7 +49,8 @@ class FaultReport:
         where = ""
         if self.joint is not None:
             where = f" on joint {self.joint} (finger {self.joint // 3}, actuator {self.joint % 3})"
-        return f"{self.code.name}{where}: {self.reason}"
+        said = fault_detail_text(self.code, self.detail)
+        return f"{self.code.name}{where}: {self.reason}" + (f" [{said}]" if said else "")
 
 
 @dataclass(frozen=True)

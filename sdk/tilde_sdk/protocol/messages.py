@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xB41AB464
+SCHEMA_HASH = 0x6CE6CF0B
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -64,11 +64,12 @@ class FaultCode(enum.IntEnum):
     STALL = 2  # effort saturated without motion; that motor is off
     ADC_RANGE = 3  # a position reading is outside its valid range
     ADC_TIMEOUT = 4  # an ADC stopped answering
-    I2C_ERROR = 5  # an I2C transfer failed
+    I2C_ERROR = 5  # an I2C transfer failed (the DeltaHand reports a failing motor board as MOTOR_BOARD_LOST)
     ESTOP = 6  # emergency stop requested
     LOOP_OVERRUN = 7  # the control loop missed its deadline
     CALIBRATION_DEFAULTS = 8  # stored calibration missing or corrupt; safe defaults in use
     TWIN_LINK_LOST = 9  # no frame from the twin in watchdog time
+    MOTOR_BOARD_LOST = 10  # a motor board stopped answering or came back reset; every motor is off until it is set up again. detail = I2C address + 256 * MODE1 read back (0 if none) + 65536 * I2C status (0 if it answered)
 
 
 class ConfigAction(enum.IntEnum):
@@ -867,7 +868,7 @@ MESSAGES: dict[int, type[Message]] = {
 
 PARAMS: dict[int, ParamSpec] = {
     1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 250, "Hz", False, 'JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream'),
-    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, 'fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers) must fit its period by the bus-time model'),
+    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers, the motor boards' health check) must fit its period by the bus-time model"),
     22: ParamSpec("I2C_KHZ", 22, ('deltahand',), False, 100, 400, 400, "kHz", False, 'I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)'),
     5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream'),
     6: ParamSpec("SLIDERS_TWIN_HZ", 6, ('telehand',), False, 0, 2500, 500, "Hz", False, 'SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ'),
