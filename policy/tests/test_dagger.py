@@ -394,7 +394,7 @@ class _FakeTele:
         self.mm = 10.0
 
     def latest_received(self, _kind: type) -> Any:
-        from tilde_sdk.link.device import Received
+        from tilde_sdk.link.subscriptions import Received
 
         um = tuple([10000] * 11 + [round(self.mm * 1000)])
         return Received(time.monotonic(), 0, m.Sliders(joint_um=um))

@@ -19,7 +19,8 @@ import pytest
 from pty_board import PtyBoard
 
 from tilde_sdk.errors import FAULT_REASONS, DisconnectedError, FaultError, NackError, WriteTimeoutError
-from tilde_sdk.link.device import Device, Received
+from tilde_sdk.link.device import Device
+from tilde_sdk.link.subscriptions import Received
 from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import VirtualDeltaHand, find_deltahand_binary

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from rig_poses import Boards, rig_boards, tele_at
 
-from tilde_sdk.link.device import Received
+from tilde_sdk.link.subscriptions import Received
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.twin import EngageProgress, EngageRefused, EngageTimeout, engage
 

@@ -13,7 +13,7 @@ import pytest
 
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.clients.telehand import TeleHand
-from tilde_sdk.link.device import Received
+from tilde_sdk.link.subscriptions import Received
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 from tilde_sdk.sim.telehand_sim import VirtualTeleHand

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import TildeError
-from ..link.device import Received
+from ..link.subscriptions import Received
 from ..protocol import messages as m
 from .telehand import N_SLIDERS, Calibration, TeleHand
 

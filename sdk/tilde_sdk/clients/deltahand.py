@@ -16,7 +16,8 @@ import numpy.typing as npt
 
 from ..errors import FAULT_REASONS, TildeError, fault_detail_text
 from ..hand.limits import STROKE_MM
-from ..link.device import Device, Received
+from ..link.device import Device
+from ..link.subscriptions import Received
 from ..protocol import messages as m
 
 if TYPE_CHECKING:

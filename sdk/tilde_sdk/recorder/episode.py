@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..link.device import Device, Received
+from ..link.device import Device
+from ..link.subscriptions import Received
 from ..protocol import messages as m
 from .episode_format import (
     ACTIONS,

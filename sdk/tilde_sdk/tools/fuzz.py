@@ -64,7 +64,8 @@ from typing import TYPE_CHECKING
 from cobs import cobs
 
 from ..errors import DeviceTimeoutError, TildeError
-from ..link.device import Device, Received
+from ..link.device import Device
+from ..link.subscriptions import Received
 from ..protocol import DecodeCounters, Message, StreamDecoder, crc16, encode
 from ..protocol import messages as m
 from ..protocol.messages import CRC_SIZE, HEADER_SIZE, MAX_FRAME, MAX_PAYLOAD, MESSAGES, PROTOCOL_VERSION

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 from ..clients.deltahand import JOINTS_PER_FINGER, DeltaHand
 from ..clients.telehand import TeleHand
-from ..link.device import Device, M
+from ..link.device import Device
+from ..link.subscriptions import M
 from ..protocol import messages as m
 
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from ..clients.deltahand import DeltaHand
 from ..clients.telehand import TeleHand
 from ..errors import TildeError
-from ..link.device import Received
+from ..link.subscriptions import Received
 from ..protocol import messages as m
 from .errors import RelayError
 
