@@ -189,14 +189,17 @@ void Harness::io_poll(double timeout_s) {
     trace_.flush();
     trace_next_flush_ = wall_now() + kTraceFlushS;
   }
-  if (n <= 0) {
-    return;
+  if (n > 0) {
+    // Port input first: bytes a client wrote before its `run` go in before it.
+    host_->service(rd, wr);
+    twin_->service(rd, wr);
   }
-  // Port input first: bytes a client wrote before its `run` go in before it.
-  host_->service(rd, wr);
-  twin_->service(rd, wr);
+  // Every time, not only after an event: a port with a full buffer is not watched,
+  // so with 64 KiB waiting no event would come to move them on (issue 21).
   move_input();
-  control_->service(rd);
+  if (n > 0) {
+    control_->service(rd);
+  }
 }
 
 void Harness::finish_run_if_due() {
