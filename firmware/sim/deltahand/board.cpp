@@ -198,7 +198,15 @@ uint64_t Board::adc_conversions() const {
 
 // ---- serial links ------------------------------------------------------------------
 
-void Board::host_input(const uint8_t* data, size_t n) { host_in_.insert(host_in_.end(), data, data + n); }
+void Board::host_input(const uint8_t* data, size_t n) {
+  // Read bytes are dropped from the front only once they are half the buffer: an
+  // erase per 128-byte pass would move up to 128 KiB each time (issue 21).
+  if (host_in_pos_ > 0U && host_in_pos_ * 2U >= host_in_.size()) {
+    host_in_.erase(host_in_.begin(), host_in_.begin() + static_cast<std::ptrdiff_t>(host_in_pos_));
+    host_in_pos_ = 0;
+  }
+  host_in_.insert(host_in_.end(), data, data + n);
+}
 
 void Board::twin_input(const uint8_t* data, size_t n) { twin_rx_wire_.send(data, n, clock_.now_ns()); }
 
@@ -257,15 +265,21 @@ bool Board::pass(uint64_t limit_ns) {
   bool did = false;
   const uint32_t now = clock_.now_us();
   size_t read = 0;
-  if (!host_in_.empty()) {
-    const size_t n = host_in_.size() < o_.read_chunk ? host_in_.size() : o_.read_chunk;
+  if (host_input_pending() > 0U) {
+    const size_t left = host_input_pending();
+    const size_t n = left < o_.read_chunk ? left : o_.read_chunk;
+    const uint8_t* p = host_in_.data() + host_in_pos_;
     if (o_.trace_host) {
       for (size_t i = 0; i < n; ++i) {
-        trace_.byte(clock_.now_ns(), "rx0", host_in_[i]);
+        trace_.byte(clock_.now_ns(), "rx0", p[i]);
       }
     }
-    fw_->app.on_host_bytes(host_in_.data(), n, now);
-    host_in_.erase(host_in_.begin(), host_in_.begin() + static_cast<std::ptrdiff_t>(n));
+    fw_->app.on_host_bytes(p, n, now);
+    host_in_pos_ += n;
+    if (host_in_pos_ == host_in_.size()) {
+      host_in_.clear();
+      host_in_pos_ = 0;
+    }
     n_.host_rx += n;
     read += n;
   }

@@ -76,7 +76,7 @@ class Board final : public deltahand::Observer {
   // Host link (USB CDC): bytes taken from the host port now, read by the firmware in
   // the next passes (read_chunk per pass).
   void host_input(const uint8_t* data, size_t n);
-  size_t host_input_pending() const { return host_in_.size(); }
+  size_t host_input_pending() const { return host_in_.size() - host_in_pos_; }
   // Twin link (Serial1): bytes taken from the twin port now go on the wire.
   void twin_input(const uint8_t* data, size_t n);
   size_t twin_wire_queued() const { return twin_rx_wire_.queued(); }
@@ -170,7 +170,8 @@ class Board final : public deltahand::Observer {
   MotorChecker checker_;
   std::unique_ptr<Firmware> fw_;
 
-  std::vector<uint8_t> host_in_;
+  std::vector<uint8_t> host_in_;  // host bytes from host_in_pos_ on are not read yet
+  size_t host_in_pos_ = 0;
   UartWire twin_rx_wire_;
   std::vector<uint8_t> serial1_rx_;  // Serial1's receive buffer
   UartWire twin_tx_wire_;

@@ -158,3 +158,54 @@ TEST_CASE("board: boots, idles in lockstep time and reads the plants through the
   b.run_until(220000000ULL);
   CHECK(b.app().controller().position_um()[4] == doctest::Approx(3000).epsilon(0.005));
 }
+
+TEST_CASE("board: host bytes given in pieces are all read, in order, 128 a pass") {
+  sim::Trace trace;
+  sim::BoardOptions o;
+  sim::Board b(o, trace);
+  b.power_on();
+  // 4000 PINGs (80 kB) in pieces of 7..607 bytes, each followed by 0.4 ms (about 300
+  // bytes read): the reader is sometimes behind, sometimes through, so pieces come in
+  // while earlier ones are half read and the buffer is compacted under the reader.
+  std::vector<uint8_t> wire;
+  for (uint32_t k = 0; k < 4000U; ++k) {
+    uint8_t f[proto::kMaxWireFrame];
+    const size_t n = proto::encode_message(proto::Ping{k, 0}, static_cast<uint16_t>(k), f, sizeof f);
+    wire.insert(wire.end(), f, f + n);
+  }
+  size_t given = 0;
+  size_t piece = 7;
+  uint64_t t = b.now_ns();
+  while (given < wire.size()) {
+    const size_t n = wire.size() - given < piece ? wire.size() - given : piece;
+    b.host_input(wire.data() + given, n);
+    given += n;
+    piece = piece * 3U % 601U + 7U;
+    t += 400000;
+    b.run_until(t);
+    CHECK(b.counters().host_rx + b.host_input_pending() == given);
+  }
+  for (int i = 0; i < 100 && b.host_input_pending() > 0U; ++i) {
+    t += 1000000;
+    b.run_until(t);
+  }
+  CHECK(b.counters().host_rx == wire.size());
+  CHECK(b.counters().passes >= wire.size() / o.read_chunk);
+  // Every PING answered, in order.
+  proto::StreamDecoder d;
+  const std::vector<uint8_t>& out = b.host_output();
+  uint32_t next = 0;
+  size_t off = 0;
+  while (off < out.size()) {
+    proto::FrameView f;
+    bool got = false;
+    off += d.feed(out.data() + off, out.size() - off, f, got);
+    proto::Pong p{};
+    if (got && f.id == proto::Pong::kId && proto::unpack(f.payload, f.len, p)) {
+      CHECK(p.token == next);
+      ++next;
+    }
+  }
+  CHECK(next == 4000U);
+  CHECK(d.counters().errors() == 0U);
+}
