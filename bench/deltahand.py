@@ -13,6 +13,11 @@ Prints `BENCH <name> <value> <unit>` lines. Run with `make bench B=deltahand`.
 - deltahand.m0_step_instructions: one 12-joint control step (PID + safety) on the
   emulated Cortex-M0 (tools/m0_count.py).
 - deltahand.tracking_rms_mm: the SIL tracking scenario (hil/deltahand_scenarios.py).
+- deltahand.host_link_rate / host_flood_rate / host_flood_ping_ms: 1 MiB of mixed
+  valid and invalid frames (hil/host_flood.py) on the host pty. The link rate is what
+  the firmware reads with its input never empty (the same bytes in 100-frame writes,
+  lockstep); the flood rate is the same bytes in ONE os.write, realtime, both on the
+  board's clock; then the wall time a PING takes to be answered (issue 21).
 - twin.latency_p99_ms: a slider's pin voltage step on the simavr TeleHand to the
   DeltaHand's target update (the frame accepted by its supervisor). Two segments,
   each timed by its own simulator and joined at the twin frame's sequence number:
@@ -38,6 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from hil import deltahand_scenarios as sc  # noqa: E402
+from hil import host_flood as hf  # noqa: E402
 from hil.deltahand_rig import DeltaHandRig  # noqa: E402
 from tilde_sdk.device import Device  # noqa: E402
 from tilde_sdk.protocol import StreamDecoder  # noqa: E402
@@ -105,6 +111,30 @@ def bench_tracking(seconds: float) -> None:
             s = sc.step_response(rig, dev)
     print(f"BENCH deltahand.step_settle_2pct_s {max(s.settle_s):.3f} s (0 -> 10 mm, worst joint)")
     print(f"BENCH deltahand.step_overshoot_pct {max(s.overshoot_pct):.2f} %")
+
+
+def bench_flood() -> None:
+    flood = hf.build_flood("deltahand")
+    with VirtualDeltaHand(mode="lockstep") as sim:
+        client = hf.HostClient(sim.host)
+        try:
+            hf.enter_position(client, hf.lockstep_advance(sim))
+            ref = hf.run_reference(sim, client, flood)
+        finally:
+            client.close()
+    with VirtualDeltaHand(mode="realtime") as sim:
+        client = hf.HostClient(sim.host)
+        try:
+            hf.enter_position(client, lambda: time.sleep(0.002))
+            r = hf.run_flood(client, flood, timeout_s=60.0)
+        finally:
+            client.close()
+    exact = "counters exact" if r.delta == r.want else f"COUNTERS DIFFER {r.delta} != {r.want}"
+    print(f"BENCH deltahand.host_link_rate {ref.rate_bytes_s / 1e3:.1f} KB/s (1 MiB in {ref.writes} writes, "
+          f"never dry: {ref.min_queued > 0})")
+    print(f"BENCH deltahand.host_flood_rate {r.rate_bytes_s / 1e3:.1f} KB/s (one write; target >= 90 % of "
+          f"host_link_rate; {exact})")
+    print(f"BENCH deltahand.host_flood_ping_ms {r.ping_latency_s * 1e3:.2f} ms (target <= 100)")
 
 
 def _tele_frames(trace: Path, after: int) -> list[tuple[int, int, m.SetTargets]]:
@@ -193,13 +223,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=3.0, help="simulated seconds for the rate figures")
     ap.add_argument("--track-seconds", type=float, default=6.0)
     ap.add_argument("--twin-steps", type=int, default=200)
-    ap.add_argument("--only", choices=["bus", "rates", "m0", "tracking", "twin"], default=None)
+    ap.add_argument("--only", choices=["bus", "rates", "m0", "tracking", "flood", "twin"], default=None)
     args = ap.parse_args()
     parts: dict[str, Callable[[], None]] = {
         "bus": bench_bus,
         "rates": lambda: bench_rates(args.seconds),
         "m0": bench_m0,
         "tracking": lambda: bench_tracking(args.track_seconds),
+        "flood": bench_flood,
         "twin": lambda: bench_twin(args.twin_steps),
     }
     for name, fn in parts.items():
