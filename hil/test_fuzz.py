@@ -1,6 +1,6 @@
 """The fuzz suite against the boards: real ones when --deltahand-port / --telehand-port
 are given, the virtual ones otherwise (the DeltaHand in lockstep, its time pumped while
-the fuzz runs; the TeleHand in fast mode). See tilde_sdk/fuzz.py for what must hold.
+the fuzz runs; the TeleHand in fast mode). See tilde_sdk/tools/fuzz/ for what must hold.
 
     pytest hil/test_fuzz.py --deltahand-port /dev/serial/by-id/usb-Adafruit_Feather_M0_...
 
