@@ -87,6 +87,8 @@ def test_telehand_frames_leave_the_board_before_the_host_reads_them(tmp_path: Pa
     for rec in got:
         assert isinstance(rec.message, m.Sliders)
         cycle = sent[rec.message.mcu_time_us]  # every frame the host decoded is in the trace
+        if cycle >= wm.start[-1]:
+            continue  # sent in the last slice, whose end the trace never learns (a slow host reads it in time)
         b = wm.bounds(cycle)
         scan = wm.bounds(16 * rec.message.mcu_time_us)
         assert b is not None and scan is not None
