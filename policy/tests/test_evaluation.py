@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tilde_policy.config.configuration_pipeline import DemoConfig
 from tilde_policy.evaluation import suite
 from tilde_policy.evaluation.__main__ import main as evaluation_main
 from tilde_policy.evaluation.direct import Actuators, DirectConfig, record_direct, rollout
@@ -27,7 +28,6 @@ from tilde_policy.evaluation.suite import (
 )
 from tilde_policy.evaluation.task_specs import TASK_SPECS, task_spec
 from tilde_policy.runner import load_policy
-from tilde_policy.world_demo import DemoConfig
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.sim.world import BlockSlide, World
 from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints

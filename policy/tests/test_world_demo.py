@@ -12,7 +12,10 @@ import av
 import numpy as np
 import pytest
 
-from tilde_policy.world_demo import DemoConfig, HeldFor, evaluate_checkpoint, policy_configs, run_demo
+from tilde_policy.config.configuration_pipeline import DemoConfig
+from tilde_policy.pipeline.rig import HeldFor
+from tilde_policy.pipeline.run import evaluate_checkpoint, run_demo
+from tilde_policy.pipeline.train import policy_configs
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.recorder import load_episode
 from tilde_sdk.recorder.episode_format import JOINT_STATE

@@ -35,10 +35,11 @@ import torch
 
 import tilde_policy
 import tilde_sdk
+from tilde_policy.config.configuration_pipeline import DemoConfig
 from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record_direct, rollout
 from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
+from tilde_policy.pipeline.train import train_policy
 from tilde_policy.runner import load_policy
-from tilde_policy.world_demo import DemoConfig, train_policy
 from tilde_sdk.dataset import ReplayBuffer, write_replay_buffer
 from tilde_sdk.paths import REPO_ROOT
 from tilde_sdk.sim.world import ObjectSpec, World

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from tilde_policy.config.configuration_pipeline import DemoConfig
 from tilde_policy.evaluation.direct import ExpertFactory
-from tilde_policy.world_demo import DemoConfig
 from tilde_sdk.sim.world import BlockSlide, CapTwist, ObjectSpec, Task, World
 from tilde_sdk.sim.world.cap_expert import CapTwistExpert, CapTwistExpertConfig, cap_rest_joints
 from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
