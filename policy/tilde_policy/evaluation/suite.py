@@ -40,6 +40,7 @@ from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record
 from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
 from tilde_policy.pipeline.train import train_policy
 from tilde_policy.runner import load_policy
+from tilde_policy.train_jobs import finetune
 from tilde_sdk.dataset import ReplayBuffer, write_replay_buffer
 from tilde_sdk.paths import REPO_ROOT
 from tilde_sdk.sim.world import ObjectSpec, World
@@ -308,14 +309,11 @@ DAGGER_SEED = 200_000  # the resets the person corrects on: neither demonstratio
 
 
 def _finetuned(cfg: SuiteConfig, before: Score, ckpt: Path, data: Sequence[Path], out: Path, steps: int) -> Score:
-    """`tilde-policy finetune` (the real path): `steps` more steps from `ckpt` on `data`, scored on the
-    evaluation resets as `before` was."""
-    from tilde_policy.cli import main as policy_cli
-
+    """`tilde-policy finetune`'s job (the real path): `steps` more steps from `ckpt` on `data`, scored on
+    the evaluation resets as `before` was."""
     t = time.perf_counter()
-    n = str(steps)
-    args = ["finetune", "--from", str(ckpt), "--data", *map(str, data), "--out", str(out), "--steps", n]
-    policy_cli([*args, "--checkpoint-every", n, "--val-every", n, "--warmup-steps", "0", "--no-progress"])
+    overrides = {"steps": steps, "checkpoint_every": steps, "val_every": steps, "warmup_steps": 0}
+    finetune(ckpt, [str(d) for d in data], out, overrides, progress=False)  # paths as the command line gives them
     return _score(cfg, before.arm, before.n_demos, before.seed, score(out, cfg), time.perf_counter() - t)
 
 

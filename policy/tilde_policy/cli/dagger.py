@@ -18,16 +18,30 @@ import argparse
 import contextlib
 import sys
 from pathlib import Path
-from typing import Any
 
 from rich.console import Console
 from rich.live import Live
 
-from tilde_policy.cli_run import add_runner_args, open_cameras, parse_camera_specs, runner_config
-from tilde_policy.dagger.dataset import build_corrections
-from tilde_policy.dagger.display import status_view
-from tilde_policy.dagger.session import DaggerConfig, DaggerSession, DaggerStatus
-from tilde_policy.dagger.triggers import AnyTrigger, GestureTrigger, KeyTrigger, Trigger
+from tilde_policy.cli.common import (
+    CliError,
+    Subparsers,
+    add_command,
+    add_runner_args,
+    policy_camera_specs,
+    runner_config,
+    start_policy_cameras,
+)
+from tilde_policy.dagger import (
+    AnyTrigger,
+    DaggerConfig,
+    DaggerSession,
+    DaggerStatus,
+    GestureTrigger,
+    KeyTrigger,
+    Trigger,
+    build_corrections,
+    status_view,
+)
 from tilde_policy.runner import load_policy
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.clients.telehand import TeleHand
@@ -35,8 +49,8 @@ from tilde_sdk.link.open_board import open_board
 from tilde_sdk.recorder import TerminalKeys
 
 
-def add_dagger_parser(sub: Any) -> None:
-    p = sub.add_parser("dagger", help="run a policy; pause it to correct by teleop; record the corrections")
+def register(sub: Subparsers) -> None:
+    p = add_command(sub, "dagger", _dagger, "run a policy; pause it to correct by teleop; record the corrections")
     p.add_argument("--checkpoint", required=True, help="checkpoint or run directory (its latest checkpoint)")
     p.add_argument("--deltahand", default="deltahand", help="board spec (path, serial:SN, virtual:deltahand, ...)")
     p.add_argument("--telehand", default="telehand", help="board spec (path, serial:SN, virtual:telehand, ...)")
@@ -58,27 +72,21 @@ def add_dagger_parser(sub: Any) -> None:
     p.add_argument("--like", default=None, metavar="DEMOS.zarr", help="--build at the demos' rate and frame size")
 
 
-def cmd_dagger(args: argparse.Namespace) -> int:
+def _dagger(args: argparse.Namespace) -> int:
     con = Console(highlight=False, stderr=True)
     lp = load_policy(args.checkpoint, ema=not args.raw_weights, device=args.device)
-    specs = parse_camera_specs(args.camera)
-    missing = [c for c in lp.cameras if c not in specs]
-    if missing:
-        raise SystemExit(f"the policy uses cameras {list(lp.cameras)}: give --camera for {missing}")
+    specs = policy_camera_specs(lp, args.camera)
     with contextlib.ExitStack() as stack:
         hand = stack.enter_context(open_board(args.deltahand, DeltaHand))
         tele = stack.enter_context(open_board(args.telehand, TeleHand))
-        cams = open_cameras({c: specs[c] for c in lp.cameras}, hand)
-        for cam in cams.values():
-            stack.enter_context(cam)
-            cam.wait_first(10.0)
+        cams = start_policy_cameras(stack, lp, specs, hand)
         triggers: list[Trigger] = []
         if sys.stdin.isatty():
             triggers.append(KeyTrigger(stack.enter_context(TerminalKeys())))
         if args.gesture_joint is not None:
             triggers.append(GestureTrigger(tele, args.gesture_joint, args.gesture_mm, args.gesture_hold))
         if not triggers:
-            raise SystemExit("no trigger: run in a terminal (keys) or give --gesture-joint")
+            raise CliError("no trigger: run in a terminal (keys) or give --gesture-joint")
         cfg = DaggerConfig(
             Path(args.out),
             task=args.task,

@@ -1,0 +1,150 @@
+"""What the commands share: the usage error, the subparser type, the training flags (train, finetune)
+and the policy, runner and camera flags (run, dagger)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+from tilde_policy.config.configuration_runner import RunnerConfig
+from tilde_policy.runner import LoadedPolicy
+from tilde_sdk.camera import Camera, open_camera
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.sim.hand_camera import hand_camera
+
+if TYPE_CHECKING:
+    Subparsers = argparse._SubParsersAction[argparse.ArgumentParser]
+else:
+    Subparsers = argparse._SubParsersAction  # not subscriptable at run time
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class CliError(Exception):
+    """A command cannot go on as asked (bad flags, a missing camera): its message, exit code 1."""
+
+
+def add_command(sub: Subparsers, name: str, handler: Handler, help: str) -> argparse.ArgumentParser:
+    p = sub.add_parser(name, help=help)
+    p.set_defaults(handler=handler)
+    return p
+
+
+# ---- training (train, finetune) --------------------------------------------------------------------
+# CLI flag -> TrainConfig field; None defaults mean "not given" (TrainConfig / the checkpoint decides).
+_TRAIN_FLAGS = (
+    "steps",
+    "epochs",
+    "batch_size",
+    "lr",
+    "weight_decay",
+    "warmup_steps",
+    "seed",
+    "val_every",
+    "checkpoint_every",
+    "device",
+    "num_workers",
+    "log_every",
+)
+
+
+def add_train_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("training (defaults: TrainConfig, i.e. Diffusion Policy's recipe)")
+    steps = g.add_mutually_exclusive_group()
+    steps.add_argument("--steps", type=int, default=None, help="optimiser steps")
+    steps.add_argument("--epochs", type=int, default=None, help="passes over the training windows")
+    g.add_argument("--batch-size", type=int, default=None)
+    g.add_argument("--lr", type=float, default=None)
+    g.add_argument("--betas", type=float, nargs=2, default=None)
+    g.add_argument("--weight-decay", type=float, default=None)
+    g.add_argument("--warmup-steps", type=int, default=None)
+    g.add_argument("--seed", type=int, default=None)
+    g.add_argument("--val-every", type=int, default=None)
+    g.add_argument("--checkpoint-every", type=int, default=None)
+    g.add_argument("--device", choices=("cpu", "cuda"), default=None)
+    g.add_argument("--num-workers", type=int, default=None)
+    g.add_argument("--log-every", type=int, default=None)
+    g.add_argument("--no-ema", action="store_true", help="train without the EMA copy of the weights")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar (metrics.jsonl is still written)")
+    g.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
+
+
+def train_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The TrainConfig fields the flags give (tilde_policy.train_jobs.train_config puts them on top)."""
+    given: dict[str, Any] = {name: getattr(args, name) for name in _TRAIN_FLAGS if getattr(args, name) is not None}
+    if args.betas is not None:
+        given["betas"] = tuple(args.betas)
+    if args.no_ema:
+        given["ema"] = False
+    return given
+
+
+# ---- the policy on the hand (run, dagger) ------------------------------------------------------------
+def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
+    """The policy and runner flags, shared by `run` and `dagger`."""
+    p.add_argument("--control-hz", type=float, default=50.0)
+    p.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps (diffusion policies)")
+    p.add_argument("--max-state-age", type=float, default=0.25, help="s; an older JOINT_STATE stops the hand")
+    p.add_argument("--max-frame-age", type=float, default=0.5, help="s; an older camera frame stops the hand")
+    p.add_argument("--raw-weights", action="store_true", help="the raw weights, not the EMA ones")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--log", default=None, help=log_help)
+
+
+def runner_config(args: argparse.Namespace) -> RunnerConfig:
+    return RunnerConfig(
+        control_hz=args.control_hz,
+        max_state_age_s=args.max_state_age,
+        max_frame_age_s=args.max_frame_age,
+        num_inference_steps=args.ddim_steps,
+        device=args.device,
+        log_path=args.log,
+    )
+
+
+def parse_camera_specs(specs: Sequence[str]) -> dict[str, str]:
+    """["in_hand=0", ...] -> {"in_hand": "0"}; a bare SPEC names the camera "in_hand"."""
+    out: dict[str, str] = {}
+    for s in specs:
+        name, sep, spec = s.partition("=")
+        if not sep:
+            name, spec = "in_hand", s
+        if not name or not spec:
+            raise CliError(f"--camera: expected NAME=SPEC, got {s!r}")
+        if name in out:
+            raise CliError(f"--camera: {name!r} given twice")
+        out[name] = spec
+    return out
+
+
+def policy_camera_specs(lp: LoadedPolicy, camera_flags: Sequence[str]) -> dict[str, str]:
+    """The `--camera` specs, checked to name every camera the policy was trained with."""
+    specs = parse_camera_specs(camera_flags)
+    missing = [c for c in lp.cameras if c not in specs]
+    if missing:
+        raise CliError(f"the policy uses cameras {list(lp.cameras)}: give --camera for {missing}")
+    return specs
+
+
+def open_cameras(specs: dict[str, str], hand: DeltaHand, fps: float | None = None) -> dict[str, Camera]:
+    """The cameras, not started. `virtual` draws the hand's fingertips by FK (the virtual rig's camera)."""
+    return {
+        name: hand_camera(hand, fps=fps or 30.0, name=name)
+        if spec == "virtual"
+        else open_camera(spec, name=name, fps=fps)
+        for name, spec in specs.items()
+    }
+
+
+def start_policy_cameras(
+    stack: contextlib.ExitStack, lp: LoadedPolicy, specs: dict[str, str], hand: DeltaHand
+) -> dict[str, Camera]:
+    """The policy's cameras opened and started on `stack`, each with its first frame in."""
+    cams = open_cameras({c: specs[c] for c in lp.cameras}, hand)
+    for cam in cams.values():
+        stack.enter_context(cam)
+        cam.wait_first(10.0)
+    return cams

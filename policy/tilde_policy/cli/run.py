@@ -1,0 +1,60 @@
+"""`tilde-policy run`: a trained policy closed-loop on a DeltaHand (thin over tilde_policy.runner).
+
+    tilde-policy run --checkpoint runs/dp --deltahand deltahand --camera in_hand=http://pi.local:8080/stream \\
+        --duration 60 --log run.jsonl
+
+`--camera NAME=SPEC` names each camera the policy was trained with; SPEC is anything
+`tilde_sdk.camera.open_camera` takes, or `virtual` for the virtual rig's FK-drawn in-hand camera.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+
+from rich.console import Console
+
+from tilde_policy.cli.common import (
+    Subparsers,
+    add_command,
+    add_runner_args,
+    policy_camera_specs,
+    runner_config,
+    start_policy_cameras,
+)
+from tilde_policy.runner import PolicyRunner, RunResult, load_policy
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.link.open_board import open_board
+
+
+def register(sub: Subparsers) -> None:
+    p = add_command(sub, "run", _run, "run a trained policy closed-loop on a DeltaHand")
+    p.add_argument("--checkpoint", required=True, help="checkpoint or run directory (its latest checkpoint)")
+    p.add_argument(
+        "--deltahand", default="deltahand", help="board spec (path, serial:SN, deltahand, virtual:deltahand)"
+    )
+    p.add_argument("--camera", action="append", default=[], metavar="NAME=SPEC", help="one per camera the policy uses")
+    p.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
+    add_runner_args(p, log_help="JSON-lines log of chunks, stalls and the stop")
+
+
+def _run(args: argparse.Namespace) -> int:
+    con = Console(highlight=False)
+    lp = load_policy(args.checkpoint, ema=not args.raw_weights, device=args.device)
+    specs = policy_camera_specs(lp, args.camera)
+    cfg = runner_config(args)
+    con.print(f"policy {lp.source}: cameras {list(lp.cameras) or 'none (state only)'}, step {lp.step_s * 1e3:.0f} ms")
+    with contextlib.ExitStack() as stack:
+        hand = stack.enter_context(open_board(args.deltahand, DeltaHand))
+        cams = start_policy_cameras(stack, lp, specs, hand)
+        hand.position_mode()
+        result = PolicyRunner(lp, hand, cams, cfg).run(duration_s=args.duration)  # Ctrl-C stops it, holding
+    _report(con, result)
+    return 0 if result.ok else 1
+
+
+def _report(con: Console, r: RunResult) -> None:
+    colour = "green" if r.ok else "red"
+    con.print(f"[{colour}]stopped: {r.stop_reason}[/] {r.detail}".rstrip())
+    con.print(f"  {r.stats}")
+    con.print(f"  hand {'held at its measured pose' if r.held else '[red]could not be told to hold'}")

@@ -1,0 +1,135 @@
+"""The training jobs behind `tilde-policy train` and `tilde-policy finetune`, as library calls: a policy
+trained on a replay buffer, fresh or resumed exactly from a checkpoint, and a checkpoint fine-tuned on
+several buffers (demos plus corrections) in its own action space. `overrides` are TrainConfig fields
+given by the caller (the command line's flags); the rest comes from TrainConfig or the checkpoint."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from torch.utils.data import ConcatDataset, Dataset
+
+from tilde_policy.checkpoint import (
+    CheckpointError,
+    config_from_dict,
+    load_config,
+    load_normalizer_state,
+    load_weights,
+    resolve_checkpoint,
+)
+from tilde_policy.config.configuration_data import DataConfig
+from tilde_policy.config.configuration_models import POLICY_CONFIGS, ModelConfig
+from tilde_policy.config.configuration_train import TrainConfig
+from tilde_policy.data import Normalizer, SequenceDataset, make_datasets, split_episodes
+from tilde_policy.models import make_policy
+from tilde_policy.train import TrainResult, seed_everything, train
+from tilde_sdk.dataset import ReplayBuffer
+
+DEFAULT_STEPS = 100_000  # when neither the caller nor the checkpoint gives steps or epochs
+
+
+def train_config(base: Mapping[str, Any] | None, overrides: Mapping[str, Any], out_dir: str | Path) -> TrainConfig:
+    """`base` (a checkpoint's training config, or None for TrainConfig's defaults) with `overrides` on
+    top; steps and epochs replace each other, so a given one drops the base's."""
+    values: dict[str, Any] = dict(base or {})
+    if "steps" in overrides or "epochs" in overrides:
+        values.pop("steps", None)
+        values.pop("epochs", None)
+    values.update(overrides)
+    values["out_dir"] = str(out_dir)
+    if "steps" not in values and "epochs" not in values:
+        values["steps"] = DEFAULT_STEPS
+    return TrainConfig.from_dict(values)
+
+
+def policy_from_checkpoint(ckpt: Path) -> tuple[str, ModelConfig, DataConfig, dict[str, Any]]:
+    """(policy type, policy config, data config, the raw training config) a checkpoint was trained with."""
+    raw = load_config(ckpt)
+    policy_type = raw["policy_type"]
+    if policy_type not in POLICY_CONFIGS:
+        raise CheckpointError(f"{ckpt}: unknown policy_type {policy_type!r}")
+    policy_cfg = config_from_dict(POLICY_CONFIGS[policy_type], raw["policy"])
+    return policy_type, policy_cfg, DataConfig.from_dict(raw["data"]), raw["train"]
+
+
+def train_on_buffer(
+    policy_type: str,
+    policy_cfg: ModelConfig,
+    data_cfg: DataConfig,
+    cfg: TrainConfig,
+    resume_from: Path | None = None,
+    progress: bool = True,
+) -> TrainResult:
+    """A new `policy_type` policy trained on `data_cfg`'s buffer (its train/val split); from
+    `resume_from`'s full state when given."""
+    seed_everything(cfg.seed)
+    train_ds, val_ds, normalizer = make_datasets(data_cfg)
+    return train(
+        make_policy(policy_cfg),
+        train_ds,
+        cfg,
+        val_ds=val_ds,
+        normalizer=normalizer,
+        data_config=data_cfg,
+        policy_type=policy_type,
+        resume_from=resume_from,
+        progress=progress,
+    )
+
+
+def resume_training(
+    ckpt_or_run: str | Path, data: str | Path, out_dir: str | Path, overrides: Mapping[str, Any], progress: bool = True
+) -> TrainResult:
+    """Training resumed exactly from a checkpoint (or a run's latest): its policy, data and training
+    configs, `overrides` on the training ones, `data` in place of the buffer it was trained on."""
+    ckpt = resolve_checkpoint(ckpt_or_run)
+    policy_type, policy_cfg, data_cfg, train_raw = policy_from_checkpoint(ckpt)
+    if Path(data_cfg.path).resolve() != Path(data).resolve():
+        data_cfg = dataclasses.replace(data_cfg, path=data)
+    cfg = train_config(train_raw, overrides, out_dir)
+    return train_on_buffer(policy_type, policy_cfg, data_cfg, cfg, resume_from=ckpt, progress=progress)
+
+
+def finetune(
+    ckpt_or_run: str | Path,
+    data: Sequence[str | Path],
+    out_dir: str | Path,
+    overrides: Mapping[str, Any],
+    raw_weights: bool = False,
+    progress: bool = True,
+) -> TrainResult:
+    """A checkpoint's policy (its EMA weights unless `raw_weights`) trained on every buffer in `data`,
+    each split with the checkpoint's data settings and all normalised with the checkpoint's normaliser,
+    so the action space does not move; a fresh optimiser and schedule at step 0."""
+    ckpt = resolve_checkpoint(ckpt_or_run)
+    policy_type, policy_cfg, data_cfg, train_raw = policy_from_checkpoint(ckpt)
+    cfg = train_config(train_raw, overrides, out_dir)
+    seed_everything(cfg.seed)
+    state = load_normalizer_state(ckpt)
+    if state is None:
+        raise CheckpointError(f"{ckpt}: no normalizer.safetensors; cannot fine-tune in the same action space")
+    normalizer = Normalizer.from_state_dict(state)  # keep the checkpoint's action/state scaling
+    train_parts: list[Dataset[Any]] = []
+    val_parts: list[Dataset[Any]] = []
+    for path in data:
+        dcfg = dataclasses.replace(data_cfg, path=path, val_episodes=None)
+        rb = ReplayBuffer(path)
+        train_eps, val_eps = split_episodes(rb.n_episodes, dcfg.val_fraction, dcfg.seed, None)
+        train_parts.append(SequenceDataset(dcfg, train_eps, normalizer, train=True, buffer=rb))
+        if val_eps:
+            val_parts.append(SequenceDataset(dcfg, val_eps, normalizer, train=False, buffer=rb))
+    policy = make_policy(policy_cfg)
+    policy.load_state_dict(load_weights(ckpt, ema=not raw_weights))
+    return train(
+        policy,
+        ConcatDataset(train_parts),
+        cfg,
+        val_ds=ConcatDataset(val_parts) if val_parts else None,
+        normalizer=normalizer,
+        data_config=dataclasses.replace(data_cfg, path=data[0]),
+        policy_type=policy_type,
+        progress=progress,
+    )
