@@ -13,10 +13,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from tilde_policy.config.configuration_dagger import DAGGER_TAG
 from tilde_sdk.dataset import BuildConfig, BuildReport, ReplayBuffer, build_replay_buffer
 from tilde_sdk.desired_source import DesiredSource
-
-from .session import DAGGER_TAG
 
 
 def like_buffer(path: str | Path) -> tuple[float, list[str], tuple[int, int] | None]:

@@ -9,7 +9,7 @@ from rich.text import Text
 
 from tilde_sdk.twin import HandoverUpdate
 
-from .session import DaggerStatus
+from .results import DaggerStatus
 
 _HINTS = {
     "policy": "policy driving - n / right arrow (or the gesture): take over, q: quit",

@@ -35,30 +35,23 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any, Literal, Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
+from tilde_policy.config.configuration_dagger import DaggerConfig
 from tilde_policy.config.configuration_runner import RunnerConfig
+from tilde_policy.dagger.correction import correction_settings, file_correction
+from tilde_policy.dagger.results import Correction, DaggerResult, DaggerStatus, Event, PolicySegment, StatusPhase
 from tilde_policy.dagger.triggers import DaggerEvent, Phase, Trigger
-from tilde_policy.runner import LoadedPolicy, PolicyRunner, RunResult
+from tilde_policy.runner import LoadedPolicy, PolicyRunner
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.errors import DisconnectedError, TildeError
-from tilde_sdk.recorder import EpisodeRecorder, EpisodeSettings, EpisodeSources, WriterConfig, discard_episode
-from tilde_sdk.recorder.episode_format import (
-    ACTIONS,
-    JOINT_STATE,
-    META_FILE,
-    SLIDERS,
-    camera_stream,
-    episode_name,
-)
+from tilde_sdk.recorder import EpisodeRecorder, EpisodeSettings, EpisodeSources
+from tilde_sdk.recorder.episode_format import episode_name
 from tilde_sdk.recorder.metadata import board_meta, manifest
-from tilde_sdk.recorder.records import write_json_atomic
 from tilde_sdk.recorder.session import DisconnectWatch, open_root
 from tilde_sdk.recorder.sources import FrameLike
 from tilde_sdk.twin import (
@@ -70,26 +63,7 @@ from tilde_sdk.twin import (
     HandoverTimeout,
     HandoverUpdate,
     Relay,
-    TwinMode,
 )
-
-DAGGER_TAG = "dagger"
-
-StatusPhase = Phase | Literal["done"]
-Event = Literal[
-    "policy",
-    "tick",
-    "paused",
-    "handover",
-    "engaged",
-    "saved",
-    "discarded",
-    "cancelled",
-    "resumed",
-    "warning",
-    "stopped",
-]
-StoppedBy = Literal["stop", "time limit", "disconnected", "error", "interrupted"]
 
 
 class DaggerCamera(Protocol):
@@ -105,135 +79,6 @@ class DaggerCamera(Protocol):
     def latest(self) -> FrameLike | None: ...
 
     def subscribe(self, callback: Callable[[FrameLike], None]) -> Callable[[], None]: ...
-
-
-@dataclass(frozen=True)
-class DaggerConfig:
-    root: Path  # the corrections' recording folder: created, or continued (same task, boards, cameras)
-    task: str = "dagger"
-    mode: TwinMode = "direct"
-    threshold_mm: float = 1.0  # the handover's per-joint match
-    hold_s: float = 0.5  # ... held this long
-    handover_timeout_s: float = 60.0  # no match by then: the policy resumes
-    engage_tries: int = 3  # matches that may be lost again (a slider moved) before engage
-    duration_s: float | None = None  # the session ends at the first policy step after this
-    max_correction_s: float | None = None  # a longer correction is saved and given back
-    tags: tuple[str, ...] = (DAGGER_TAG,)  # "dagger" is always among them
-    rig: Mapping[str, Any] = field(default_factory=dict)
-    calibration: Mapping[str, Any] = field(default_factory=dict)
-    target_rates: Mapping[str, float] = field(default_factory=dict)  # overrides by stream name
-    min_rate_fraction: float | None = 0.84
-    writer: WriterConfig = field(default_factory=WriterConfig)
-    poll_interval_s: float = 0.01
-    status_interval_s: float = 0.1
-
-    def __post_init__(self) -> None:
-        if self.mode not in ("direct", "relay"):
-            raise ValueError(f"mode must be 'direct' or 'relay', got {self.mode!r}")
-        if not self.task:
-            raise ValueError("a task description is required")
-        if self.threshold_mm <= 0 or self.hold_s < 0 or self.handover_timeout_s <= 0 or self.engage_tries < 1:
-            raise ValueError("need threshold_mm > 0, hold_s >= 0, handover_timeout_s > 0 and engage_tries >= 1")
-        for name in ("duration_s", "max_correction_s"):
-            v = getattr(self, name)
-            if v is not None and v <= 0:
-                raise ValueError(f"{name} must be None or > 0, got {v}")
-        tags: Any = self.tags  # a lone str would pass as its letters
-        if isinstance(tags, str):
-            raise ValueError(f"tags must be a sequence of strings, got {tags!r}")
-        object.__setattr__(self, "root", Path(self.root))
-        object.__setattr__(self, "tags", tuple(dict.fromkeys((DAGGER_TAG, *tags))))
-
-
-@dataclass(frozen=True)
-class DaggerStatus:
-    """Progress for a display (on the session's thread)."""
-
-    event: Event
-    phase: StatusPhase
-    elapsed_s: float  # in this phase
-    corrections: int  # saved so far
-    handover: HandoverUpdate | None = None  # while matching: the per-joint mismatch
-    samples: Mapping[str, int] = field(default_factory=dict)  # while a correction records
-    message: str = ""
-
-
-@dataclass(frozen=True)
-class PolicySegment:
-    """One stretch of the policy driving, from runner start to runner stop (host monotonic s)."""
-
-    started_at: float
-    stopped_at: float
-    result: RunResult
-    sends: int  # SET_TARGETS the runner sent
-    first_send: float  # host time of its first send (nan: none)
-    last_send: float
-    ended_by: str  # take over | stop | time limit | runner | disconnected | interrupted
-
-    @property
-    def duration_s(self) -> float:
-        return self.stopped_at - self.started_at
-
-
-@dataclass(frozen=True)
-class Correction:
-    """One correction: the pause, the match, the person's segment (host monotonic s)."""
-
-    path: Path  # where it is now (under discarded/ if thrown away)
-    index: int
-    kept: bool
-    complete: bool
-    end_reason: str
-    paused_at: float  # the runner had stopped: the hand held its pose
-    matched_at: float  # the handover's match
-    engaged_at: float  # engage returned: the person drives
-    started_at: float  # recording started
-    ended_at: float  # recording stopped
-    released_at: float  # the twin stopped: the hand holds again
-    engage_ramp_s: float
-    engage_initial_mm: float  # worst joint mismatch engage found
-    samples: Mapping[str, int]
-    rate_ok: bool | None
-
-    @property
-    def handover_s(self) -> float:
-        """From the pause to the match: how long the person took to match the hand."""
-        return self.matched_at - self.paused_at
-
-    @property
-    def duration_s(self) -> float:
-        return self.ended_at - self.started_at
-
-
-@dataclass
-class DaggerResult:
-    root: Path
-    corrections: list[Correction] = field(default_factory=list)  # saved and discarded, in order
-    segments: list[PolicySegment] = field(default_factory=list)
-    cancelled: list[str] = field(default_factory=list)  # handovers that ended without a correction, why
-    runner_stops: list[str] = field(default_factory=list)  # the runner stopping by itself, why
-    stopped_by: StoppedBy = "stop"
-    error: str | None = None
-
-    @property
-    def saved(self) -> list[Path]:
-        return [c.path for c in self.corrections if c.kept]
-
-    @property
-    def discarded(self) -> list[Path]:
-        return [c.path for c in self.corrections if not c.kept]
-
-    def summary(self) -> str:
-        policy_s = sum(s.duration_s for s in self.segments)
-        kept = [c for c in self.corrections if c.kept]
-        corr_s = sum(c.duration_s for c in kept)
-        handover = [c.handover_s for c in self.corrections]
-        hand_txt = f", match took {np.median(handover):.1f} s (median)" if handover else ""
-        return (
-            f"{len(kept)} correction(s) saved ({corr_s:.1f} s), {len(self.discarded)} discarded, "
-            f"{len(self.cancelled)} handover(s) cancelled; policy ran {policy_s:.1f} s in {len(self.segments)} "
-            f"segment(s){hand_txt}; stopped by {self.stopped_by}" + (f": {self.error}" if self.error else "")
-        )
 
 
 class _Cancelled(Exception):
@@ -328,16 +173,8 @@ class DaggerSession:
 
     def _settings(self) -> EpisodeSettings:
         """Asked after engage: relaying changes the TeleHand's stream rate."""
-        cfg = self.config
-        rates: dict[str, float | None] = {ACTIONS.name: None}
-        rates[JOINT_STATE.name] = _param_rate(self.hand, "STATE_HZ")
-        twin = _param_rate(self.tele, "TWIN_ENABLE")
-        rates[SLIDERS.name] = _param_rate(self.tele, "SLIDERS_TWIN_HZ" if twin else "SLIDERS_HZ")
-        for cam in self.cameras:
-            rates[camera_stream(cam.name)] = cam.target_fps
-        rates.update(cfg.target_rates)
-        rig = dict(cfg.rig) | {"teleop": cfg.mode, "policy": self.policy.source}
-        return EpisodeSettings(cfg.task, rig, cfg.calibration, rates, cfg.min_rate_fraction, cfg.writer, cfg.tags)
+        fps = {c.name: c.target_fps for c in self.cameras}
+        return correction_settings(self.config, self.policy.source, self.hand, self.tele, fps)
 
     # ---- phases ------------------------------------------------------------------------
     def _policy_phase(self) -> DaggerEvent | None:
@@ -515,52 +352,34 @@ class DaggerSession:
                 self._hold()
         released_at = time.monotonic()
         rep = engaged.report
-        if meta:
-            meta["dagger"] = {
-                "policy": self.policy.source,
-                "mode": engaged.mode,
-                "threshold_mm": cfg.threshold_mm,
-                "hold_s": cfg.hold_s,
-                "paused_host_time": paused_at,
-                "matched_host_time": matched_at,
-                "engaged_host_time": engaged_at,
-                "released_host_time": released_at,
-                "handover_s": matched_at - paused_at,
-                "engage_ramp_s": rep.ramp_s,
-                "engage_initial_max_mm": rep.initial.max_abs_mm,
-                "policy_segment": len(self.result.segments) - 1,
-                "ended_by": reason,
-            }
-            write_json_atomic(folder / META_FILE, meta, fsync=True)
-        path = folder
-        if not keep:
-            path = discard_episode(folder, "dagger discard")
-        else:
-            self.next_index = index + 1
         rates = rec.rates
-        self.result.corrections.append(
-            Correction(
-                path=path,
-                index=index,
-                kept=keep,
-                complete=bool(meta.get("complete", False)),
-                end_reason=reason,
-                paused_at=paused_at,
-                matched_at=matched_at,
-                engaged_at=engaged_at,
-                started_at=started_at,
-                ended_at=ended_at,
-                released_at=released_at,
-                engage_ramp_s=rep.ramp_s,
-                engage_initial_mm=rep.initial.max_abs_mm,
-                samples=rec.samples(),
-                rate_ok=rates.ok if rates is not None else None,
-            )
+        made = Correction(
+            path=folder,
+            index=index,
+            kept=keep,
+            complete=bool(meta.get("complete", False)),
+            end_reason=reason,
+            paused_at=paused_at,
+            matched_at=matched_at,
+            engaged_at=engaged_at,
+            started_at=started_at,
+            ended_at=ended_at,
+            released_at=released_at,
+            engage_ramp_s=rep.ramp_s,
+            engage_initial_mm=rep.initial.max_abs_mm,
+            samples=rec.samples(),
+            rate_ok=rates.ok if rates is not None else None,
         )
+        segment = len(self.result.segments) - 1
+        correction = file_correction(made, meta, cfg, self.policy.source, engaged.mode, segment)
+        if keep:
+            self.next_index = index + 1
+        self.result.corrections.append(correction)
         if rates is not None:
             for warning in rates.warnings:
                 self._emit("warning", "correction", ended_at - started_at, warning)
         what: Event = "saved" if keep else "discarded"
+        path = correction.path
         self._emit(what, "correction", ended_at - started_at, f"correction {index} {what}: {path} ({reason})")
         return outcome
 
@@ -602,10 +421,3 @@ class DaggerSession:
             return
         saved = sum(c.kept for c in self.result.corrections)
         self.on_status(DaggerStatus(event, phase, elapsed, saved, handover, dict(samples or {}), message))
-
-
-def _param_rate(device: TeleHand | DeltaHand, param: str) -> float | None:
-    try:
-        return float(device.get_param(param))
-    except (TildeError, ValueError):
-        return None
