@@ -33,6 +33,9 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
+from tilde_policy.config.configuration_data import DataConfig
+from tilde_policy.config.configuration_models import POLICY_CONFIGS, ModelConfig
+
 T = TypeVar("T")
 
 FORMAT_VERSION = 1
@@ -270,6 +273,16 @@ def load_config(ckpt_dir: str | Path) -> dict[str, Any]:
     if data.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"unsupported checkpoint format_version {data.get('format_version')!r}")
     return data
+
+
+def load_policy_configs(ckpt_dir: str | Path) -> tuple[str, ModelConfig, DataConfig, dict[str, Any]]:
+    """(policy type, policy config, data config, the whole ``config.json``) a checkpoint was trained with."""
+    raw = load_config(ckpt_dir)
+    policy_type = raw["policy_type"]
+    if policy_type not in POLICY_CONFIGS:
+        raise CheckpointError(f"{ckpt_dir}: unknown policy_type {policy_type!r}")
+    policy_cfg = config_from_dict(POLICY_CONFIGS[policy_type], raw["policy"])
+    return policy_type, policy_cfg, DataConfig.from_dict(raw["data"]), raw
 
 
 def load_normalizer_state(ckpt_dir: str | Path) -> dict[str, torch.Tensor] | None:

@@ -14,14 +14,13 @@ from torch.utils.data import ConcatDataset, Dataset
 
 from tilde_policy.checkpoint import (
     CheckpointError,
-    config_from_dict,
-    load_config,
     load_normalizer_state,
+    load_policy_configs,
     load_weights,
     resolve_checkpoint,
 )
 from tilde_policy.config.configuration_data import DataConfig
-from tilde_policy.config.configuration_models import POLICY_CONFIGS, ModelConfig
+from tilde_policy.config.configuration_models import ModelConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import Normalizer, SequenceDataset, make_datasets, split_episodes
 from tilde_policy.models import make_policy
@@ -43,16 +42,6 @@ def train_config(base: Mapping[str, Any] | None, overrides: Mapping[str, Any], o
     if "steps" not in values and "epochs" not in values:
         values["steps"] = DEFAULT_STEPS
     return TrainConfig.from_dict(values)
-
-
-def policy_from_checkpoint(ckpt: Path) -> tuple[str, ModelConfig, DataConfig, dict[str, Any]]:
-    """(policy type, policy config, data config, the raw training config) a checkpoint was trained with."""
-    raw = load_config(ckpt)
-    policy_type = raw["policy_type"]
-    if policy_type not in POLICY_CONFIGS:
-        raise CheckpointError(f"{ckpt}: unknown policy_type {policy_type!r}")
-    policy_cfg = config_from_dict(POLICY_CONFIGS[policy_type], raw["policy"])
-    return policy_type, policy_cfg, DataConfig.from_dict(raw["data"]), raw["train"]
 
 
 def train_on_buffer(
@@ -86,10 +75,10 @@ def resume_training(
     """Training resumed exactly from a checkpoint (or a run's latest): its policy, data and training
     configs, `overrides` on the training ones, `data` in place of the buffer it was trained on."""
     ckpt = resolve_checkpoint(ckpt_or_run)
-    policy_type, policy_cfg, data_cfg, train_raw = policy_from_checkpoint(ckpt)
+    policy_type, policy_cfg, data_cfg, raw = load_policy_configs(ckpt)
     if Path(data_cfg.path).resolve() != Path(data).resolve():
         data_cfg = dataclasses.replace(data_cfg, path=data)
-    cfg = train_config(train_raw, overrides, out_dir)
+    cfg = train_config(raw["train"], overrides, out_dir)
     return train_on_buffer(policy_type, policy_cfg, data_cfg, cfg, resume_from=ckpt, progress=progress)
 
 
@@ -105,8 +94,8 @@ def finetune(
     each split with the checkpoint's data settings and all normalised with the checkpoint's normaliser,
     so the action space does not move; a fresh optimiser and schedule at step 0."""
     ckpt = resolve_checkpoint(ckpt_or_run)
-    policy_type, policy_cfg, data_cfg, train_raw = policy_from_checkpoint(ckpt)
-    cfg = train_config(train_raw, overrides, out_dir)
+    policy_type, policy_cfg, data_cfg, raw = load_policy_configs(ckpt)
+    cfg = train_config(raw["train"], overrides, out_dir)
     seed_everything(cfg.seed)
     state = load_normalizer_state(ckpt)
     if state is None:

@@ -9,7 +9,7 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from tilde_policy.config.configuration_runner import RunnerConfig
-from tilde_policy.runner import LoadedPolicy
+from tilde_policy.runner import LoadedPolicy, load_policy
 from tilde_sdk.camera import Camera, open_camera
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.sim.hand_camera import hand_camera
@@ -82,6 +82,15 @@ def train_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 # ---- the policy on the hand (run, dagger) ------------------------------------------------------------
+def add_policy_args(p: argparse.ArgumentParser) -> None:
+    """The checkpoint, the DeltaHand it drives and its cameras, shared by `run` and `dagger`."""
+    p.add_argument("--checkpoint", required=True, help="checkpoint or run directory (its latest checkpoint)")
+    p.add_argument(
+        "--deltahand", default="deltahand", help="board spec (path, serial:SN, deltahand, virtual:deltahand)"
+    )
+    p.add_argument("--camera", action="append", default=[], metavar="NAME=SPEC", help="one per camera the policy uses")
+
+
 def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
     """The policy and runner flags, shared by `run` and `dagger`."""
     p.add_argument("--control-hz", type=float, default=50.0)
@@ -120,13 +129,15 @@ def parse_camera_specs(specs: Sequence[str]) -> dict[str, str]:
     return out
 
 
-def policy_camera_specs(lp: LoadedPolicy, camera_flags: Sequence[str]) -> dict[str, str]:
-    """The `--camera` specs, checked to name every camera the policy was trained with."""
-    specs = parse_camera_specs(camera_flags)
+def load_policy_and_cameras(args: argparse.Namespace) -> tuple[LoadedPolicy, dict[str, str]]:
+    """The `--checkpoint` policy (EMA weights unless `--raw-weights`, on `--device`) and the `--camera`
+    specs, checked to name every camera the policy was trained with."""
+    lp = load_policy(args.checkpoint, ema=not args.raw_weights, device=args.device)
+    specs = parse_camera_specs(args.camera)
     missing = [c for c in lp.cameras if c not in specs]
     if missing:
         raise CliError(f"the policy uses cameras {list(lp.cameras)}: give --camera for {missing}")
-    return specs
+    return lp, specs
 
 
 def open_cameras(specs: dict[str, str], hand: DeltaHand, fps: float | None = None) -> dict[str, Camera]:

@@ -26,8 +26,9 @@ from tilde_policy.cli.common import (
     CliError,
     Subparsers,
     add_command,
+    add_policy_args,
     add_runner_args,
-    policy_camera_specs,
+    load_policy_and_cameras,
     runner_config,
     start_policy_cameras,
 )
@@ -42,7 +43,6 @@ from tilde_policy.dagger import (
     build_corrections,
     status_view,
 )
-from tilde_policy.runner import load_policy
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.link.open_board import open_board
@@ -51,10 +51,8 @@ from tilde_sdk.recorder import TerminalKeys
 
 def register(sub: Subparsers) -> None:
     p = add_command(sub, "dagger", _dagger, "run a policy; pause it to correct by teleop; record the corrections")
-    p.add_argument("--checkpoint", required=True, help="checkpoint or run directory (its latest checkpoint)")
-    p.add_argument("--deltahand", default="deltahand", help="board spec (path, serial:SN, virtual:deltahand, ...)")
+    add_policy_args(p)
     p.add_argument("--telehand", default="telehand", help="board spec (path, serial:SN, virtual:telehand, ...)")
-    p.add_argument("--camera", action="append", default=[], metavar="NAME=SPEC", help="one per camera the policy uses")
     p.add_argument("--out", required=True, help="the corrections' recording folder (created, or added to)")
     p.add_argument("--mode", choices=("direct", "relay"), default="direct", help="twin cable, or relayed by the host")
     p.add_argument("--task", default="dagger", help="stored with every correction")
@@ -74,8 +72,7 @@ def register(sub: Subparsers) -> None:
 
 def _dagger(args: argparse.Namespace) -> int:
     con = Console(highlight=False, stderr=True)
-    lp = load_policy(args.checkpoint, ema=not args.raw_weights, device=args.device)
-    specs = policy_camera_specs(lp, args.camera)
+    lp, specs = load_policy_and_cameras(args)
     with contextlib.ExitStack() as stack:
         hand = stack.enter_context(open_board(args.deltahand, DeltaHand))
         tele = stack.enter_context(open_board(args.telehand, TeleHand))

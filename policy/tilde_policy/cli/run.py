@@ -17,31 +17,27 @@ from rich.console import Console
 from tilde_policy.cli.common import (
     Subparsers,
     add_command,
+    add_policy_args,
     add_runner_args,
-    policy_camera_specs,
+    load_policy_and_cameras,
     runner_config,
     start_policy_cameras,
 )
-from tilde_policy.runner import PolicyRunner, RunResult, load_policy
+from tilde_policy.runner import PolicyRunner, RunResult
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.link.open_board import open_board
 
 
 def register(sub: Subparsers) -> None:
     p = add_command(sub, "run", _run, "run a trained policy closed-loop on a DeltaHand")
-    p.add_argument("--checkpoint", required=True, help="checkpoint or run directory (its latest checkpoint)")
-    p.add_argument(
-        "--deltahand", default="deltahand", help="board spec (path, serial:SN, deltahand, virtual:deltahand)"
-    )
-    p.add_argument("--camera", action="append", default=[], metavar="NAME=SPEC", help="one per camera the policy uses")
+    add_policy_args(p)
     p.add_argument("--duration", type=float, default=None, help="seconds (default: until Ctrl-C)")
     add_runner_args(p, log_help="JSON-lines log of chunks, stalls and the stop")
 
 
 def _run(args: argparse.Namespace) -> int:
     con = Console(highlight=False)
-    lp = load_policy(args.checkpoint, ema=not args.raw_weights, device=args.device)
-    specs = policy_camera_specs(lp, args.camera)
+    lp, specs = load_policy_and_cameras(args)
     cfg = runner_config(args)
     con.print(f"policy {lp.source}: cameras {list(lp.cameras) or 'none (state only)'}, step {lp.step_s * 1e3:.0f} ms")
     with contextlib.ExitStack() as stack:

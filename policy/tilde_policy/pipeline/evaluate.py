@@ -22,21 +22,11 @@ from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.pipeline.outputs import stage_progress
 from tilde_policy.pipeline.results import EvalEpisode
 from tilde_policy.pipeline.rig import HeldFor, WorldFollower, at, hand_and_world, move_to_rest
-from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
+from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy, warm_up
 from tilde_sdk.camera import Camera
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.sim.world import World
 from tilde_sdk.sim.world.experts import rest_joints
-
-
-def _warm_up(lp: LoadedPolicy) -> None:
-    """One inference on dummy input: the first episode should not pay torch's start-up."""
-    c = lp.policy.config
-    obs: dict[str, torch.Tensor] = {"state": torch.zeros(1, c.n_obs_steps, c.state_dim)}
-    for cam in c.cameras:
-        obs["img_" + cam] = torch.zeros(1, c.n_obs_steps, 3, *c.image_size)
-    with torch.no_grad():
-        lp.policy.predict_action(obs)
 
 
 @contextmanager
@@ -77,7 +67,7 @@ def evaluate(
     # One intra-op thread: the tiny model gains nothing from two (27 against 31 ms alone), and beside
     # the world, the camera and the board simulator a second thread mostly waits for a core.
     torch.set_num_threads(1)
-    _warm_up(lp)
+    warm_up(lp)
     rest = rest_joints()
     out: list[EvalEpisode] = []
     with stage_progress(con) as bar:

@@ -10,7 +10,7 @@ with DeltaHand(port) as hand, hand_camera(hand) as cam:
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.runner.chunk import ActionChunk
 from tilde_policy.runner.inference import InferenceWorker, infer_actions
-from tilde_policy.runner.loaded import LoadedPolicy, load_policy
+from tilde_policy.runner.loaded import LoadedPolicy, load_policy, warm_up
 from tilde_policy.runner.observation import Observation, Stale, policy_input, take_observation
 from tilde_policy.runner.runner import PolicyRunner, RunResult, open_log
 from tilde_policy.runner.stats import RunStats
@@ -30,4 +30,5 @@ __all__ = [
     "open_log",
     "policy_input",
     "take_observation",
+    "warm_up",
 ]

@@ -11,14 +11,12 @@ import torch
 
 from tilde_policy.checkpoint import (
     CheckpointError,
-    config_from_dict,
-    load_config,
     load_normalizer_state,
+    load_policy_configs,
     load_weights,
     resolve_checkpoint,
 )
 from tilde_policy.config.configuration_data import DataConfig
-from tilde_policy.config.configuration_models import POLICY_CONFIGS
 from tilde_policy.data.normalizer import Normalizer
 from tilde_policy.models import make_policy
 from tilde_policy.models.base import Policy
@@ -77,10 +75,7 @@ class LoadedPolicy:
 def load_policy(path: str | Path, *, ema: bool = True, device: str = "cpu") -> LoadedPolicy:
     """A checkpoint directory (or a run directory: its latest checkpoint) ready to run."""
     ckpt = resolve_checkpoint(path)
-    raw = load_config(ckpt)
-    policy_type = raw["policy_type"]
-    if policy_type not in POLICY_CONFIGS:
-        raise CheckpointError(f"{ckpt}: unknown policy_type {policy_type!r}")
+    _, policy_cfg, data_cfg, raw = load_policy_configs(ckpt)
     meta = raw.get("dataset")
     if not isinstance(meta, dict) or "rate_hz" not in meta:
         raise CheckpointError(
@@ -89,12 +84,20 @@ def load_policy(path: str | Path, *, ema: bool = True, device: str = "cpu") -> L
     state = load_normalizer_state(ckpt)
     if state is None:
         raise CheckpointError(f"{ckpt}: no normalizer.safetensors")
-    policy = make_policy(config_from_dict(POLICY_CONFIGS[policy_type], raw["policy"]))
+    policy = make_policy(policy_cfg)
     policy.load_state_dict(load_weights(ckpt, ema=ema))
     policy.to(torch.device(device))
     sizes = {str(k): (int(v[0]), int(v[1])) for k, v in dict(meta.get("frame_sizes", {})).items()}
-    lp = LoadedPolicy(
-        policy, Normalizer.from_state_dict(state), DataConfig.from_dict(raw["data"]), float(meta["rate_hz"]), sizes
-    )
+    lp = LoadedPolicy(policy, Normalizer.from_state_dict(state), data_cfg, float(meta["rate_hz"]), sizes)
     lp.source = str(ckpt)
     return lp
+
+
+def warm_up(lp: LoadedPolicy) -> None:
+    """One inference on dummy input, so the first closed-loop episode does not pay torch's start-up."""
+    cfg = lp.policy.config
+    obs: dict[str, torch.Tensor] = {"state": torch.zeros(1, cfg.n_obs_steps, cfg.state_dim)}
+    for cam in cfg.cameras:
+        obs["img_" + cam] = torch.zeros(1, cfg.n_obs_steps, 3, *cfg.image_size)
+    with torch.no_grad():
+        lp.policy.predict_action(obs)

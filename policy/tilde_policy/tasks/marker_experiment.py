@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-import torch
 
 from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_models import DiffusionConfig
@@ -22,7 +21,7 @@ from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import make_datasets
 from tilde_policy.data.in_memory import InMemoryWindows
 from tilde_policy.models import make_policy
-from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
+from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy, warm_up
 from tilde_policy.runner.observation import LatestFrames
 from tilde_policy.tasks.marker_reach import (
     TOLERANCE_MM,
@@ -142,16 +141,6 @@ def train_policy(
     assert result.last_checkpoint is not None
     loaded = load_policy(result.last_checkpoint)
     return Trained(loaded, seconds, result.step, len(windows), result.train_losses[-1][1])
-
-
-def warm_up(lp: LoadedPolicy) -> None:
-    """One inference on dummy input, so the first evaluated episode does not pay torch's start-up."""
-    cfg = lp.policy.config
-    obs: dict[str, torch.Tensor] = {"state": torch.zeros(1, cfg.n_obs_steps, cfg.state_dim)}
-    for cam in cfg.cameras:
-        obs["img_" + cam] = torch.zeros(1, cfg.n_obs_steps, 3, *cfg.image_size)
-    with torch.no_grad():
-        lp.policy.predict_action(obs)
 
 
 def _runner_config(seed: int) -> RunnerConfig:
