@@ -1,4 +1,4 @@
-"""MuJoCo world figures (tilde_sdk.sim.world): the in-hand camera's frame rate and the physics'
+"""MuJoCo world figures (tilde_sdk.world): the in-hand camera's frame rate and the physics'
 speed against the wall clock, on this machine's CPU.
 
 Prints `BENCH <name> <value> <unit>` lines. Needs the `world` extra (mujoco).
@@ -21,7 +21,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from tilde_sdk.sim.world import BlockSlide, InHandCamera, World
+from tilde_sdk.world import BlockSlide, InHandCamera, World
 
 
 def push_joints(w: World, x: float) -> np.ndarray:

@@ -25,12 +25,12 @@ from tilde_policy.evaluation.suite import (
     train_and_score,
     write_results,
 )
-from tilde_policy.evaluation.task_specs import TASK_SPECS, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig
 from tilde_sdk.dataset import ReplayBuffer
-from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
+from tilde_sdk.world import BlockSlide, World
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpert, BlockSlideExpertConfig
+from tilde_sdk.world.tasks.registry import TASK_SPECS, task_spec
 
 
 def test_actuators_slew_and_clip_to_the_board_limits() -> None:
@@ -53,7 +53,7 @@ def test_direct_demos_are_expert_episodes_in_the_replay_buffer_layout(tmp_path: 
     cfg = DirectConfig(episode_time_s=5.0)
     world = World(BlockSlide())
     d = record_direct(world, lambda w, r, s: BlockSlideExpert(w, r, start_joints_mm=s), 2, 0, tmp_path / "d.zarr",
-                      rest_joints(), cfg, keep_failed=True)  # fmt: skip
+                      BlockSlideExpertConfig().rest_joints(), cfg, keep_failed=True)  # fmt: skip
     assert len(d.success) == 2 and d.kept == 2 and all(d.success)  # the expert solves these resets
     rb = ReplayBuffer(d.path)
     assert rb.rate_hz == 20.0 and rb.cameras == ["in_hand"]
@@ -69,8 +69,8 @@ def test_a_study_trains_scores_and_writes_its_table(tmp_path: Path) -> None:
     cfg = SuiteConfig(n_demos=2, n_eval=2, eval_time_s=1.0, out=tmp_path)
     cfg = replace(cfg, train=replace(cfg.train, train_steps=2, batch_size=4))
     data = record_direct(World(BlockSlide()), lambda w, r, s: BlockSlideExpert(w, r, start_joints_mm=s), 2, 0,
-                         tmp_path / "block_slide_n2_s0.zarr", rest_joints(), DirectConfig(episode_time_s=3.0),
-                         keep_failed=True).path  # fmt: skip
+                         tmp_path / "block_slide_n2_s0.zarr", BlockSlideExpertConfig().rest_joints(),
+                         DirectConfig(episode_time_s=3.0), keep_failed=True).path  # fmt: skip
     for arm in (Arm("dp"), Arm("bc", camera=False), Arm("ibc")):
         ckpt, s = train_and_score(arm, data, 2, cfg, 0, tmp_path / arm.policy, log=lambda _m: None)
         assert ckpt.exists() and s.episodes == 2 and s.n_demos == 2 and 0 <= s.successes <= 2
@@ -79,7 +79,7 @@ def test_a_study_trains_scores_and_writes_its_table(tmp_path: Path) -> None:
         assert all({"success", "distance_mm", "tilt_deg"} <= e.keys() for e in s.per_episode)
         assert s.successes == sum(e["success"] for e in s.per_episode)
     lp = load_policy(ckpt)
-    r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 0.5, keep_frames=True)
+    r = rollout(lp, World(BlockSlide()), 7, BlockSlideExpertConfig().rest_joints(), 0.5, keep_frames=True)
     assert isinstance(r.success, bool) and len(r.frames) == 5  # one per 0.1 s policy step
     assert r.correction is None
 
@@ -88,7 +88,7 @@ def test_a_study_trains_scores_and_writes_its_table(tmp_path: Path) -> None:
     def person(w: World, r: np.random.Generator, s: np.ndarray) -> BlockSlideExpert:
         return BlockSlideExpert(w, r, BlockSlideExpertConfig(modes="pairs"), s)
 
-    r = rollout(lp, World(BlockSlide()), 7, rest_joints(), 6.5, takeover_s=0.5, expert=person)
+    r = rollout(lp, World(BlockSlide()), 7, BlockSlideExpertConfig().rest_joints(), 6.5, takeover_s=0.5, expert=person)
     assert r.correction is not None and r.correction_success and r.success
     assert {k: v.shape[0] for k, v in r.correction.items()} == {"state": 120, "action": 120, "img_in_hand": 120}
 

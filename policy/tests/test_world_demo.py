@@ -16,7 +16,7 @@ from tilde_policy.world_demo import DemoConfig, HeldFor, evaluate_checkpoint, po
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.recorder import load_episode
 from tilde_sdk.recorder.episode_format import JOINT_STATE
-from tilde_sdk.sim.world.experts import rest_joints
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig
 
 
 def test_world_demo_smoke(tmp_path: Path) -> None:
@@ -33,7 +33,7 @@ def test_world_demo_smoke(tmp_path: Path) -> None:
         assert {"joint_state", "sliders", "cam_in_hand"} <= set(streams)
         assert ep.meta["end_reason"] == "key next" and ep.meta["duration_s"] < 5.5
         js = ep.stream(JOINT_STATE)
-        home = np.abs(js["position_um"][-5:] / 1000.0 - rest_joints()).max()
+        home = np.abs(js["position_um"][-5:] / 1000.0 - BlockSlideExpertConfig().rest_joints()).max()
         assert home <= 0.3, f"the episode ended with the hand {home:.2f} mm from home"
 
     # the dataset: 20 Hz steps with in-hand images from the world (not blank)

@@ -2,7 +2,7 @@
 
 1. bring up the virtual rig (the real TeleHand image in simavr, twin UART, virtual DeltaHand) and the
    MuJoCo world, which follows the DeltaHand's measured joints in a background thread (50 Hz);
-2. record N demonstrations: a scripted expert (tilde_sdk.sim.world.experts) moves the TeleHand's
+2. record N demonstrations: a scripted expert (tilde_sdk.world.tasks.block_slide) moves the TeleHand's
    sliders, twin mode carries the motion to the DeltaHand, the recorder takes sliders, targets, joint
    states and the world's in-hand camera; each episode resets the world with its own seed and ends
    once the expert is done and home (`done_hold_s`), as an operator presses "next";
@@ -56,10 +56,10 @@ from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, S
 from tilde_sdk.recorder.keys import EpisodeKey, QueueKeys
 from tilde_sdk.sim import VirtualDeltaHand
 from tilde_sdk.sim.rig import VirtualRig
-from tilde_sdk.sim.world import BlockSlide, World, hand_camera
-from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
 from tilde_sdk.tools.plot import from_recording, make_episode_plots
 from tilde_sdk.twin import engage
+from tilde_sdk.world import BlockSlide, World, hand_camera
+from tilde_sdk.world.tasks.block_slide import DEMO_NEAR_START_P, BlockSlideExpert, BlockSlideExpertConfig
 
 F64 = npt.NDArray[np.float64]
 CAMERA = "in_hand"
@@ -93,7 +93,7 @@ class DemoConfig:
     expert_modes: str = "any"  # BlockSlideExpertConfig.modes: "any" is the multimodal expert (docs/world.md)
     # The share of demonstrations that start with the block 4.5-8 mm short of the goal, the hand at
     # rest (BlockSlide.near_start_p): where a policy that stopped short ends up (docs/world.md).
-    near_start_p: float = 0.2
+    near_start_p: float = DEMO_NEAR_START_P
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
@@ -245,7 +245,7 @@ def record_demos(
 ) -> tuple[SessionResult, list[bool]]:
     """N episodes through the real pipeline; returns the session's result and the expert's success per
     episode (the task's check when each episode ends)."""
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     expert_ok: list[bool] = []
     state: dict[str, Any] = {"near": 0}
     keys = QueueKeys()  # "next" once the expert is done and home: the operator ends the episode
@@ -486,7 +486,7 @@ def evaluate(
     # the world, the camera and the board simulator a second thread mostly waits for a core.
     torch.set_num_threads(1)
     _warm_up(lp)
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     out: list[EvalEpisode] = []
     with _progress(con) as bar:
         task = bar.add_task("evaluation", total=cfg.n_eval, info="")
@@ -667,7 +667,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     res = DemoResult(out)
     losses: list[tuple[int, float]] = []
     t_all = time.perf_counter()
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
 
     con.print("[bold][1/5][/] virtual rig (simavr TeleHand ⇄ twin UART ⇄ virtual DeltaHand) and the MuJoCo world")
     t = time.perf_counter()

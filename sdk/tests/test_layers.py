@@ -70,8 +70,6 @@ def layer(mod: str) -> str:
     parts = mod.split(".")
     if len(parts) == 1:
         return "__init__"
-    if parts[1:3] == ["sim", "world"]:
-        return "world"
     return parts[1]
 
 

@@ -1,4 +1,4 @@
-"""The MuJoCo world (tilde_sdk.sim.world): model, coupling, camera, tasks, and the virtual DeltaHand
+"""The MuJoCo world (tilde_sdk.world): model, coupling, camera, tasks, and the virtual DeltaHand
 driving it through the SDK."""
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from tilde_sdk.clients.deltahand import DeltaHand  # noqa: E402
 from tilde_sdk.hand.kinematics import HandKinematics  # noqa: E402
 from tilde_sdk.protocol import messages as m  # noqa: E402
 from tilde_sdk.sim import VirtualDeltaHand, find_deltahand_binary  # noqa: E402
-from tilde_sdk.sim.world import (  # noqa: E402
+from tilde_sdk.world import (  # noqa: E402
     BlockSlide,
     CapTwist,
     InHandCamera,
@@ -29,8 +29,8 @@ from tilde_sdk.sim.world import (  # noqa: E402
     WorldConfig,
     hand_camera,
 )
-from tilde_sdk.sim.world.experts import rest_joints  # noqa: E402
-from tilde_sdk.sim.world.model import MM  # noqa: E402
+from tilde_sdk.world.mjcf import MM  # noqa: E402
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig  # noqa: E402
 
 F64 = npt.NDArray[np.float64]
 KIN = HandKinematics()
@@ -182,7 +182,7 @@ def test_block_slide_fixed_goal_layout() -> None:
     rng = np.random.default_rng(7)
     starts = []
     for _ in range(50):
-        w.reset(rng, joints_mm=rest_joints())
+        w.reset(rng, joints_mm=BlockSlideExpertConfig().rest_joints())
         assert np.array_equal(task.goal_mm, np.asarray(task.goal_xy_mm))
         assert task.start_x_mm[0] <= task.start_mm[0] <= task.start_x_mm[1]
         assert task.start_y_mm[0] <= task.start_mm[1] <= task.start_y_mm[1]

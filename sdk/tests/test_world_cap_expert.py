@@ -1,4 +1,4 @@
-"""The Cap Twist scripted expert (tilde_sdk.sim.world.cap_expert), run in the world without boards:
+"""The Cap Twist scripted expert (tilde_sdk.world.tasks.cap_twist), run in the world without boards:
 joints rate-limited like the DeltaHand's actuators, success by the task's own check."""
 
 from __future__ import annotations
@@ -8,14 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from tilde_sdk.sim.world import CapTwist, World
-from tilde_sdk.sim.world.cap_expert import (
-    MODES,
-    CapTwistExpert,
-    CapTwistExpertConfig,
-    cap_rest_joints,
-    run_cap_expert_in_world,
-)
+from tilde_sdk.world import CapTwist, World
+from tilde_sdk.world.tasks.cap_twist import MODES, CapTwistExpert, CapTwistExpertConfig
+from tilde_sdk.world.tip_control import run_in_world
 
 N_RESETS = 20
 N_RESETS_HELD_OUT = 8
@@ -38,7 +33,7 @@ def _run(world: World, expert: CapTwistExpert, start: np.ndarray, duration_s: fl
 
 def test_cap_expert_succeeds_on_random_resets() -> None:
     w = World(CapTwist())
-    results = [run_cap_expert_in_world(w, np.random.default_rng(s), DURATION_S) for s in range(N_RESETS)]
+    results = [run_in_world(w, np.random.default_rng(s), CapTwistExpertConfig(), DURATION_S) for s in range(N_RESETS)]
     rate = sum(ok for ok, _ in results) / N_RESETS
     assert rate >= MIN_SUCCESS, rate
     # Multimodal: both pairs across the hand and the four-finger grip, drawn per episode.
@@ -52,14 +47,16 @@ def test_cap_expert_succeeds_on_random_resets() -> None:
 def test_cap_expert_on_held_out_caps(index: int) -> None:
     obj = CapTwist.objects("test")[index]
     w = World(CapTwist(obj))
-    results = [run_cap_expert_in_world(w, np.random.default_rng(s), DURATION_S) for s in range(N_RESETS_HELD_OUT)]
+    results = [
+        run_in_world(w, np.random.default_rng(s), CapTwistExpertConfig(), DURATION_S) for s in range(N_RESETS_HELD_OUT)
+    ]
     rate = sum(ok for ok, _ in results) / N_RESETS_HELD_OUT
     assert rate >= MIN_SUCCESS_HELD_OUT, (obj.name, rate)
 
 
 def test_cap_expert_is_repeatable_and_noisy() -> None:
     w = World(CapTwist())
-    rest = cap_rest_joints()
+    rest = CapTwistExpertConfig().rest_joints()
     w.reset(np.random.default_rng(7), joints_mm=rest)
     a = CapTwistExpert(w, np.random.default_rng(1), start_joints_mm=rest)
     b = CapTwistExpert(w, np.random.default_rng(1), start_joints_mm=rest)
@@ -76,10 +73,10 @@ def test_cap_expert_is_repeatable_and_noisy() -> None:
 def test_cap_expert_ends_back_at_the_rest_pose() -> None:
     """After the turn the hand goes home: "done" must not look like a grip in progress."""
     w = World(CapTwist())
-    ok, expert = run_cap_expert_in_world(w, np.random.default_rng(3), DURATION_S)
+    ok, expert = run_in_world(w, np.random.default_rng(3), CapTwistExpertConfig(), DURATION_S)
     assert ok and expert.done and expert.done_at_s is not None and expert.done_at_s < DURATION_S - 1.0
-    assert np.abs(expert.joints(DURATION_S) - cap_rest_joints()).max() < 0.3
-    assert np.abs(w.joints_mm - cap_rest_joints()).max() < 0.3
+    assert np.abs(expert.joints(DURATION_S) - CapTwistExpertConfig().rest_joints()).max() < 0.3
+    assert np.abs(w.joints_mm - CapTwistExpertConfig().rest_joints()).max() < 0.3
     assert not w.tip_object_contacts()  # the tips let go of the cap
     assert w.success()  # going home did not disturb the cap
 
@@ -87,7 +84,7 @@ def test_cap_expert_ends_back_at_the_rest_pose() -> None:
 def test_cap_expert_is_closed_loop_on_the_cap_angle() -> None:
     """A cap already past its target is turned back (the stroke's sign follows the error)."""
     w = World(CapTwist())
-    rest = cap_rest_joints()
+    rest = CapTwistExpertConfig().rest_joints()
     w.reset(np.random.default_rng(5), joints_mm=rest)
     task = w.task
     assert isinstance(task, CapTwist)
@@ -102,7 +99,7 @@ def test_rest_pose_is_clear_of_every_cap() -> None:
     """The rest pose's tips clear each cap's outline anywhere within the reset's offset."""
     for obj in CapTwist.objects("train") + CapTwist.objects("test"):
         w = World(CapTwist(obj))
-        tips = w.kinematics.fk(cap_rest_joints())
+        tips = w.kinematics.fk(CapTwistExpertConfig().rest_joints())
         task = w.task
         assert isinstance(task, CapTwist)
         clearance = np.hypot(tips[:, 0], tips[:, 1]) - w.config.tip.radius_mm - obj.radius_mm - task.offset_mm
@@ -113,7 +110,7 @@ def test_an_out_of_reach_grip_is_made_shallower() -> None:
     """A grip depth no mode reaches (8 mm into the small cap's wall) is reduced until one does."""
     w = World(CapTwist(CapTwist.objects("test")[0]))
     config = CapTwistExpertConfig(depth_mm=(7.5, 8.0))
-    ok, expert = run_cap_expert_in_world(w, np.random.default_rng(0), DURATION_S, config=config)
+    ok, expert = run_in_world(w, np.random.default_rng(0), config, DURATION_S)
     assert expert.depth < 7.5 and ok
 
 
@@ -139,7 +136,7 @@ def test_config_is_validated(kwargs: dict[str, object], match: str) -> None:
 
 
 def test_cap_expert_needs_a_cap_twist_world() -> None:
-    from tilde_sdk.sim.world import BlockSlide
+    from tilde_sdk.world import BlockSlide
 
     with pytest.raises(TypeError, match="CapTwist world"):
         CapTwistExpert(World(BlockSlide()), np.random.default_rng(0))

@@ -1,4 +1,4 @@
-"""The Block Slide scripted expert (tilde_sdk.sim.world.experts), run in the world without boards:
+"""The Block Slide scripted expert (tilde_sdk.world.tasks.block_slide), run in the world without boards:
 joints rate-limited like the DeltaHand's actuators, success by the task's own check."""
 
 from __future__ import annotations
@@ -7,16 +7,9 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import (
-    COMFORT_MARGIN_MM,
-    MAX_CALL_DT_S,
-    BlockSlideExpert,
-    BlockSlideExpertConfig,
-    rest_joints,
-    run_expert_in_world,
-)
-from tilde_sdk.sim.world.tip_control import DECIDE_S
+from tilde_sdk.world import BlockSlide, World
+from tilde_sdk.world.tasks.block_slide import COMFORT_MARGIN_MM, BlockSlideExpert, BlockSlideExpertConfig
+from tilde_sdk.world.tip_control import DECIDE_S, MAX_CALL_DT_S, run_in_world
 
 N_RESETS = 20
 # Measured (fixed goal, the default layout): 40/40 of seeds 0-39 with 6 s episodes (board limits
@@ -30,7 +23,9 @@ MIN_SUCCESS_RANDOM_GOAL = 0.8
 
 def test_block_slide_expert_succeeds_on_random_resets() -> None:
     w = World(BlockSlide())
-    results = [run_expert_in_world(w, np.random.default_rng(s), duration_s=7.0) for s in range(N_RESETS)]
+    results = [
+        run_in_world(w, np.random.default_rng(s), BlockSlideExpertConfig(), duration_s=7.0) for s in range(N_RESETS)
+    ]
     rate = sum(ok for ok, _ in results) / N_RESETS
     modes = {e.mode_name for _, e in results}
     assert rate >= MIN_SUCCESS, rate
@@ -43,7 +38,7 @@ def test_expert_draws_pushes_with_reach_to_spare_first() -> None:
     the expert drew the single finger (trained policies then ran a joint into its limit there); now
     it pushes with a mode that has COMFORT_MARGIN_MM to spare."""
     w = World(BlockSlide())
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     for seed in (100_018, 100_030, 100_035):
         rng = np.random.default_rng(seed)
         w.reset(rng, joints_mm=rest)
@@ -55,7 +50,9 @@ def test_expert_draws_pushes_with_reach_to_spare_first() -> None:
 
 def test_block_slide_expert_with_random_goals() -> None:
     w = World(BlockSlide(goal_xy_mm=None))
-    results = [run_expert_in_world(w, np.random.default_rng(s), duration_s=8.0) for s in range(N_RESETS)]
+    results = [
+        run_in_world(w, np.random.default_rng(s), BlockSlideExpertConfig(), duration_s=8.0) for s in range(N_RESETS)
+    ]
     rate = sum(ok for ok, _ in results) / N_RESETS
     modes = {e.mode_name for _, e in results}
     assert rate >= MIN_SUCCESS_RANDOM_GOAL, rate
@@ -64,7 +61,7 @@ def test_block_slide_expert_with_random_goals() -> None:
 
 def test_expert_is_repeatable_and_noisy() -> None:
     w = World(BlockSlide())
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     w.reset(np.random.default_rng(7), joints_mm=rest)
     a = BlockSlideExpert(w, np.random.default_rng(1), start_joints_mm=rest)
     b = BlockSlideExpert(w, np.random.default_rng(1), start_joints_mm=rest)
@@ -78,9 +75,9 @@ def test_expert_is_repeatable_and_noisy() -> None:
 def test_expert_ends_back_at_the_rest_pose() -> None:
     """After the push the hand goes home: "done" must not look like a push in progress."""
     w = World(BlockSlide())
-    ok, expert = run_expert_in_world(w, np.random.default_rng(3), duration_s=7.0)
+    ok, expert = run_in_world(w, np.random.default_rng(3), BlockSlideExpertConfig(), duration_s=7.0)
     assert ok and expert.done
-    assert np.abs(expert.joints(7.0) - rest_joints()).max() < 0.3
+    assert np.abs(expert.joints(7.0) - BlockSlideExpertConfig().rest_joints()).max() < 0.3
     assert w.success()  # going home did not disturb the block
 
 
@@ -88,7 +85,7 @@ def _commands(calls_per_step: int, seed: int = 5) -> tuple[npt.NDArray[np.float6
     """The expert's command at each 40 Hz world step when asked `calls_per_step` times per step
     (evenly spaced), and its realigns."""
     w = World(BlockSlide())
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     rng = np.random.default_rng(seed)
     w.reset(rng, joints_mm=rest)
     e = BlockSlideExpert(w, rng, start_joints_mm=rest)
@@ -112,14 +109,14 @@ def test_the_expert_decides_at_its_own_rate_whatever_the_callers() -> None:
     often, realigns_often = _commands(5)
     np.testing.assert_array_equal(once, often)
     assert realigns_once == realigns_often
-    assert np.abs(once - rest_joints()).max() > 5.0  # it pushed
+    assert np.abs(once - BlockSlideExpertConfig().rest_joints()).max() > 5.0  # it pushed
 
 
 def test_a_late_caller_falls_behind_rather_than_jumps() -> None:
     """A call 0.5 s after the last (a starved thread) moves the command by at most MAX_CALL_DT_S of
     travel, not 0.5 s of it."""
     w = World(BlockSlide())
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     rng = np.random.default_rng(2)
     w.reset(rng, joints_mm=rest)
     e = BlockSlideExpert(w, rng, start_joints_mm=rest)
@@ -135,7 +132,7 @@ def test_the_push_slows_down_over_its_last_millimetres() -> None:
     """Fast far from the goal, at most `final_speed_mm_s` (plus the lateral wobble's share) within
     a mm of where the push ends: a policy's open-loop timing error then costs little distance."""
     w = World(BlockSlide())
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     rng = np.random.default_rng(4)
     w.reset(rng, joints_mm=rest)
     e = BlockSlideExpert(w, rng, start_joints_mm=rest)
@@ -164,7 +161,7 @@ def test_an_early_stop_is_finished_by_a_retry() -> None:
     correction a policy that stopped short needs."""
     w = World(BlockSlide())
     cfg = BlockSlideExpertConfig(early_stop_p=1.0)
-    rest = rest_joints(cfg)
+    rest = cfg.rest_joints()
     dt, wins = 0.02, 0
     for seed in range(6):
         rng = np.random.default_rng(seed)
@@ -189,7 +186,7 @@ def test_an_early_stop_is_finished_by_a_retry() -> None:
 
 def test_no_early_stop_by_default() -> None:
     w = World(BlockSlide())
-    ok, e = run_expert_in_world(w, np.random.default_rng(5), duration_s=7.0)
+    ok, e = run_in_world(w, np.random.default_rng(5), BlockSlideExpertConfig(), duration_s=7.0)
     assert ok and e.early_stop is None and e.retries == 0
 
 
@@ -199,7 +196,7 @@ def test_near_starts_begin_short_of_the_goal_and_the_expert_finishes_them() -> N
     task = BlockSlide(near_start_p=1.0)
     w, wins = World(task), 0
     for seed in range(5):
-        ok, _e = run_expert_in_world(w, np.random.default_rng(seed), duration_s=6.0)
+        ok, _e = run_in_world(w, np.random.default_rng(seed), BlockSlideExpertConfig(), duration_s=6.0)
         d = float(np.hypot(*(task.start_mm - task.goal_mm)))
         assert 4.5 <= d <= 8.0, d
         wins += ok

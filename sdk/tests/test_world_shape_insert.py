@@ -1,4 +1,4 @@
-"""Shape Insert (tilde_sdk.sim.world.shape_insert): the flower block and its hole in the physics, the
+"""Shape Insert (tilde_sdk.world.tasks.shape_insert): the flower block and its hole in the physics, the
 task's resets and success check, and the scripted expert alone in the world (no boards)."""
 
 from __future__ import annotations
@@ -13,14 +13,14 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco's first import, which picks the GL backend
 mujoco = pytest.importorskip("mujoco")
 
-from tilde_sdk.sim.world import BlockSlide, ObjectSpec, World  # noqa: E402
-from tilde_sdk.sim.world.shape_insert import (  # noqa: E402
+from tilde_sdk.world import BlockSlide, ObjectSpec, World  # noqa: E402
+from tilde_sdk.world.tasks.shape_insert import (  # noqa: E402
     FlowerSpec,
     ShapeInsert,
     ShapeInsertExpert,
     ShapeInsertExpertConfig,
-    run_shape_expert_in_world,
 )
+from tilde_sdk.world.tip_control import run_in_world  # noqa: E402
 
 N_RESETS = 12
 # Measured (default config, 9 s episodes, seeds 0-39; see the report in the module's history):
@@ -131,7 +131,9 @@ def test_objects_are_validated_and_held_out_ones_differ() -> None:
 # ---- the expert ---------------------------------------------------------------------------------------
 def test_expert_inserts_the_block_on_random_resets() -> None:
     w = World(ShapeInsert())
-    results = [run_shape_expert_in_world(w, np.random.default_rng(s), duration_s=9.0) for s in range(N_RESETS)]
+    results = [
+        run_in_world(w, np.random.default_rng(s), ShapeInsertExpertConfig(), duration_s=9.0) for s in range(N_RESETS)
+    ]
     rate = sum(ok for ok, _ in results) / N_RESETS
     assert rate >= MIN_SUCCESS, (rate, [(e.mode_name, e.phase) for _, e in results])
     # Multimodal: both turn directions, several schedules, both placing pairs.
@@ -154,7 +156,7 @@ def test_expert_is_repeatable_noisy_and_ends_at_rest() -> None:
     assert (a.grasp_z, a.carry_speed, a.squeeze) != (d.grasp_z, d.carry_speed, d.squeeze)
     pose = a.pose(0.0)
     assert len(pose) == 12 and all(1.0 <= v <= 19.0 for v in pose)
-    ok, e = run_shape_expert_in_world(w, np.random.default_rng(3), duration_s=9.0)
+    ok, e = run_in_world(w, np.random.default_rng(3), ShapeInsertExpertConfig(), duration_s=9.0)
     assert ok and e.done
     assert np.abs(e.joints(9.0) - rest).max() < 0.3  # back at the rest pose
     assert w.success()  # going home did not disturb the block

@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from tilde_policy.evaluation.suite import STUDIES, SuiteConfig, run
-from tilde_policy.evaluation.task_specs import TASK_SPECS
+from tilde_sdk.world.tasks.registry import TASK_SPECS
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,7 +29,7 @@ from tilde_policy.runner.inference import infer_actions
 from tilde_policy.runner.observation import Observation
 from tilde_sdk.dataset import resize_frame, write_replay_buffer
 from tilde_sdk.hand.limits import DEFAULT_LIMITS_MM
-from tilde_sdk.sim.world import InHandCamera, World
+from tilde_sdk.world import InHandCamera, World
 
 F64 = npt.NDArray[np.float64]
 U8 = npt.NDArray[np.uint8]

@@ -14,7 +14,8 @@ in its run folder, so a study cut off and run again, or run with more seeds, tra
     python -m tilde_policy.evaluation robustness          # perturbed start pose, held-out objects
     python -m tilde_policy.evaluation dagger              # before and after one round of corrections
 
-`--task` picks the world task (task_specs.py: block_slide, the default, cap_twist, shape_insert).
+`--task` picks the world task (the world's registry, tilde_sdk.world.tasks.registry: block_slide, the
+default, cap_twist, shape_insert).
 """
 
 from __future__ import annotations
@@ -36,12 +37,12 @@ import torch
 import tilde_policy
 import tilde_sdk
 from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record_direct, rollout
-from tilde_policy.evaluation.task_specs import TaskSpec, task_spec
 from tilde_policy.runner import load_policy
 from tilde_policy.world_demo import DemoConfig, train_policy
 from tilde_sdk.dataset import ReplayBuffer, write_replay_buffer
 from tilde_sdk.paths import REPO_ROOT
-from tilde_sdk.sim.world import ObjectSpec, World
+from tilde_sdk.world import ObjectSpec, World
+from tilde_sdk.world.tasks.registry import TaskSpec, task_spec
 
 F64 = npt.NDArray[np.float64]
 EVAL_SEED = 100_000  # evaluation resets, never among the demonstrations' seeds (0, 1, ...)
@@ -51,7 +52,7 @@ OUT = REPO_ROOT / "build" / "eval"
 
 @dataclass(frozen=True)
 class SuiteConfig:
-    task: str = "block_slide"  # task_specs.TASK_SPECS
+    task: str = "block_slide"  # tilde_sdk.world.tasks.registry.TASK_SPECS
     n_demos: int = 40
     n_eval: int = 20
     eval_time_s: float | None = None  # None: the task's

@@ -25,7 +25,7 @@ inside the wall the target lies (the coupling's 0.4 N per mm), whatever the cap'
    stroke's direction is the sign of the remaining error, so an overshoot is turned back.
 4. finish: once the cap is within `finish_tol` of the target after a stroke, the tips back off
    outward and the hand goes back to the rest pose (`home_after`) and holds: "done" looks unlike a
-   grip in progress (see experts.py on why that matters to a policy).
+   grip in progress (see the Block Slide expert on why that matters to a policy).
 
 Noise (drawn per episode from the rng): grip height, depth, gap, speeds, stroke length, where the
 arc is centred, the lead, start delay; a small per-stroke jitter of the stroke length. Fingertip
@@ -41,12 +41,11 @@ from dataclasses import dataclass, fields
 import numpy as np
 import numpy.typing as npt
 
-from ...hand.geometry import N_FINGERS
-from ...hand.kinematics import HandKinematics, UnreachableError
-from .experts import BlockSlideExpertConfig, rest_joints
-from .tasks import CapTwist
-from .tip_control import TipPathExpert, run_in_world
-from .world import World
+from ....hand.geometry import N_FINGERS
+from ....hand.kinematics import UnreachableError
+from ...tip_control import ExpertConfig, TipPathExpert
+from ...world import World
+from .task import CapTwist
 
 F64 = npt.NDArray[np.float64]
 # The fingers each mode grips with: a pair across the hand (opposite sides of the cap) or all four.
@@ -69,9 +68,12 @@ def _range(name: str, r: tuple[float, float], lo: float, hi: float) -> None:
 
 
 @dataclass(frozen=True)
-class CapTwistExpertConfig:
+class CapTwistExpertConfig(ExpertConfig["CapTwistExpert"]):
     """Ranges (lo, hi) are drawn uniformly once per episode. Lengths in mm, angles in degrees (the
-    cap's rotation, or a tip's angle about the cap's centre), heights relative to the cap's top."""
+    cap's rotation, or a tip's angle about the cap's centre), heights relative to the cap's top.
+    The rest pose is Block Slide's (ExpertConfig's: each tip 8 mm out from home, 45 mm below the
+    palm), at radius 38 mm, so the tips' edges (31 mm) clear the largest cap (19 mm) 3 mm off-centre
+    by 9 mm."""
 
     # Which grips the episode may draw from (MODES' keys), each equally likely.
     modes: tuple[str, ...] = ("pair-0-2", "pair-1-3", "quad")
@@ -91,10 +93,6 @@ class CapTwistExpertConfig:
     max_strokes: int = 8
     retreat_mm: float = 6.0  # finishing: this far further out from the wall before going home
     home_after: bool = True  # after the retreat, back to the rest pose (else hold where it ended)
-    # The rest pose: Block Slide's (each tip 8 mm out from home, 45 mm below the palm), at radius
-    # 38 mm, so the tips' edges (31 mm) clear the largest cap (19 mm) 3 mm off-centre by 9 mm.
-    rest_out_mm: float = 8.0
-    rest_z_mm: float = -45.0
 
     def __post_init__(self) -> None:
         if not self.modes:
@@ -129,12 +127,10 @@ class CapTwistExpertConfig:
         if self.retreat_mm < 0.0:
             raise ValueError(f"CapTwistExpertConfig.retreat_mm: must be >= 0, got {self.retreat_mm}")
 
-
-def cap_rest_joints(config: CapTwistExpertConfig | None = None, kinematics: HandKinematics | None = None) -> F64:
-    """The Cap Twist rest pose (12 joint travels, mm): by default the same pose as Block Slide's
-    `rest_joints()`, which is clear of every cap (see CapTwistExpertConfig.rest_out_mm)."""
-    c = config if config is not None else CapTwistExpertConfig()
-    return rest_joints(BlockSlideExpertConfig(rest_out_mm=c.rest_out_mm, rest_z_mm=c.rest_z_mm), kinematics)
+    def make(
+        self, world: World, rng: np.random.Generator, start_joints_mm: npt.ArrayLike | None = None
+    ) -> CapTwistExpert:
+        return CapTwistExpert(world, rng, self, start_joints_mm)
 
 
 class CapTwistExpert(TipPathExpert):
@@ -171,7 +167,7 @@ class CapTwistExpert(TipPathExpert):
         obj = task.obj
         self.centre: F64 = np.asarray(task.centre_mm, dtype=np.float64).copy()
         table_z = -world.palm_height_mm
-        top_z = table_z + obj.height_mm + 0.5  # the cap body sits 0.5 mm above the table (tasks.py)
+        top_z = table_z + obj.height_mm + 0.5  # the cap body sits 0.5 mm above the table (task.py)
         self.grip_z = max(top_z - self.grip_below_top, table_z + self.tip_r + c.table_clear_mm)
         # A prism grips at the mean of its in- and circumradius (a face is ~1 mm further in, a corner
         # out: the compliant grip takes it); open, the tips clear its corners.
@@ -187,10 +183,10 @@ class CapTwistExpert(TipPathExpert):
         homes = self.kin.home()[:, :2] - self.centre
         self._dirs: F64 = np.arctan2(homes[:, 1], homes[:, 0])  # each finger's direction from the cap centre
 
-        start = cap_rest_joints(c, self.kin) if start_joints_mm is None else np.asarray(start_joints_mm, np.float64)
+        start = c.rest_joints(self.kin) if start_joints_mm is None else np.asarray(start_joints_mm, np.float64)
         self._joints: F64 = start.reshape(3 * N_FINGERS).copy()
         self._cmd: F64 = self.kin.fk(self._joints)  # the commanded fingertips (4, 3), rate-limited
-        self._rest_tips: F64 = self.kin.fk(cap_rest_joints(c, self.kin))
+        self._rest_tips: F64 = self.kin.fk(c.rest_joints(self.kin))
         # Multimodal: the grip is drawn among the modes that reach an arc long enough to turn the cap
         # (an off-centre cap can put one finger's wall out of reach); with none, a shallower grip.
         self._mode, self._reach = self._choose_mode(rng)
@@ -368,25 +364,4 @@ class CapTwistExpert(TipPathExpert):
         return self._cmd.copy(), 0.0
 
 
-def run_cap_expert_in_world(
-    world: World,
-    rng: np.random.Generator,
-    duration_s: float = 7.0,
-    dt: float = 0.02,
-    joint_speed_mm_s: float = 28.0,
-    config: CapTwistExpertConfig | None = None,
-) -> tuple[bool, CapTwistExpert]:
-    """One Cap Twist episode without boards from the rest pose (`tip_control.run_in_world`)."""
-    start = cap_rest_joints(config, world.kinematics)
-    return run_in_world(
-        world, rng, lambda w, r, s: CapTwistExpert(w, r, config, s), start, duration_s, dt, joint_speed_mm_s
-    )
-
-
-__all__ = [
-    "MODES",
-    "CapTwistExpert",
-    "CapTwistExpertConfig",
-    "cap_rest_joints",
-    "run_cap_expert_in_world",
-]
+__all__ = ["MODES", "CapTwistExpert", "CapTwistExpertConfig"]

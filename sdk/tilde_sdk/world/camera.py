@@ -32,9 +32,9 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...camera import SyntheticCamera
-from ...camera.synthetic import Render
-from .model import MM
+from ..camera import SyntheticCamera
+from ..camera.synthetic import Render
+from .mjcf import MM
 from .world import World
 
 F64 = npt.NDArray[np.float64]

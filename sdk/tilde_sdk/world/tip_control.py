@@ -1,6 +1,7 @@
-"""What every scripted expert shares: fingertip targets from its phase machine, moved at a bounded
-Cartesian speed like an operator's hand, converted to joints within reach, with stall detection; and
-one episode in the world without boards."""
+"""What every scripted expert shares: its settings' base (the rest pose, how to build the expert),
+fingertip targets from its phase machine, moved at a bounded Cartesian speed like an operator's hand,
+converted to joints within reach, with stall detection; and one episode in the world without boards
+(`run_in_world`)."""
 
 from __future__ import annotations
 
@@ -8,14 +9,15 @@ import math
 import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import TypeVar
+from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
-from ...hand.geometry import N_FINGERS
-from ...hand.kinematics import HandKinematics
-from ...hand.limits import DEFAULT_LIMITS_MM
+from ..hand.geometry import N_FINGERS
+from ..hand.kinematics import HandKinematics
+from ..hand.limits import DEFAULT_LIMITS_MM
 from .world import World
 
 F64 = npt.NDArray[np.float64]
@@ -30,6 +32,31 @@ DECIDE_S = 0.025
 
 
 TaskT = TypeVar("TaskT")
+ExpertT_co = TypeVar("ExpertT_co", bound="TipPathExpert", covariant=True)
+
+
+@dataclass(frozen=True)
+class ExpertConfig(ABC, Generic[ExpertT_co]):
+    """What every expert's settings share (each task's config, a frozen dataclass, adds its own
+    ranges): the rest pose its episodes start and end at, and `make`, which builds the expert."""
+
+    # The rest pose: each fingertip this far outward from its home, at this height (hand z, mm).
+    rest_out_mm: float = 8.0
+    rest_z_mm: float = -45.0
+
+    def rest_joints(self, kinematics: HandKinematics | None = None) -> F64:
+        """The rest pose (12 joint travels, mm): fingertips out from home, above the table."""
+        kin = kinematics if kinematics is not None else HandKinematics()
+        home = kin.home()
+        tips = home.copy()
+        tips[:, :2] += self.rest_out_mm * home[:, :2] / np.linalg.norm(home[:, :2], axis=1, keepdims=True)
+        tips[:, 2] = self.rest_z_mm
+        return kin.ik(tips).reshape(3 * N_FINGERS)
+
+    @abstractmethod
+    def make(self, world: World, rng: np.random.Generator, start_joints_mm: npt.ArrayLike | None = None) -> ExpertT_co:
+        """The expert of one episode in `world` (after its reset), its draws from `rng`, starting from
+        `start_joints_mm` (None: the rest pose)."""
 
 
 class TipPathExpert(ABC):
@@ -122,22 +149,24 @@ class TipPathExpert(ABC):
 
 
 E = TypeVar("E", bound=TipPathExpert)
+# (world, rng, start joints) -> the expert of one episode: an ExpertConfig's `make`.
+ExpertFactory = Callable[[World, np.random.Generator, F64], TipPathExpert]
 
 
 def run_in_world(
     world: World,
     rng: np.random.Generator,
-    make: Callable[[World, np.random.Generator, F64], E],
-    start: F64,
+    config: ExpertConfig[E],
     duration_s: float,
     dt: float = 0.02,
     joint_speed_mm_s: float = 28.0,
 ) -> tuple[bool, E]:
-    """One episode without boards: reset the world from `rng` with the hand at `start`, build the
-    expert (`make(world, rng, start)`), run it for `duration_s` with the joints rate-limited like the
+    """One episode without boards: reset the world from `rng` with the hand at the expert's rest pose,
+    build the expert (`config.make`), run it for `duration_s` with the joints rate-limited like the
     DeltaHand's actuators. Returns (the task's success at the end, the expert)."""
+    start = config.rest_joints(world.kinematics)
     world.reset(rng, joints_mm=start)
-    expert = make(world, rng, start.copy())
+    expert = config.make(world, rng, start.copy())
     joints = start.copy()
     for k in range(max(1, round(duration_s / dt))):
         want = expert.joints(k * dt)
@@ -147,4 +176,4 @@ def run_in_world(
     return world.success(), expert
 
 
-__all__ = ["DECIDE_S", "MAX_CALL_DT_S", "TipPathExpert", "run_in_world"]
+__all__ = ["DECIDE_S", "MAX_CALL_DT_S", "ExpertConfig", "ExpertFactory", "TipPathExpert", "run_in_world"]

@@ -16,9 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...hand.kinematics import HandKinematics
-
-MM = 1e-3  # metres per mm
+from ..hand.kinematics import HandKinematics
+from .mjcf import MM, values
 
 # Fingertip colours (RGB 0..1), the same as the stand-in camera's (sim/hand_camera.py).
 FINGER_RGBA = (
@@ -87,10 +86,6 @@ class WorldConfig:
         return reach + self.tip.radius_mm - self.press_mm
 
 
-def _v(values: object) -> str:
-    return " ".join(f"{float(v):.6g}" for v in np.ravel(np.asarray(values, dtype=np.float64)))
-
-
 def build_mjcf(kin: HandKinematics, config: WorldConfig, task_xml: str = "", task_assets: str = "") -> str:
     """The world's MJCF text: table, hand (palm, in-hand camera, four fingertips), `task_xml` bodies."""
     g = kin.geometry
@@ -107,31 +102,33 @@ def build_mjcf(kin: HandKinematics, config: WorldConfig, task_xml: str = "", tas
         # The finger's body seen from below: a disc around its towers (visual only).
         bases.append(
             f'<geom name="finger{f}_base" type="cylinder" group="1" contype="0" conaffinity="0" '
-            f'size="{_v((g.base_radius_mm + 4.0) * MM)} 0.003" pos="{_v((cx, cy, -0.003))}" rgba="0.25 0.25 0.28 1"/>'
+            f'size="{values((g.base_radius_mm + 4.0) * MM)} 0.003" pos="{values((cx, cy, -0.003))}" '
+            f'rgba="0.25 0.25 0.28 1"/>'
         )
         joints = "".join(
             f'<joint name="tip{f}_{a}" type="slide" axis="{ax}" armature="0.0005" limited="false"/>'
             for a, ax in (("x", "1 0 0"), ("y", "0 1 0"), ("z", "0 0 1"))
         )
         tips.append(
-            f'<body name="tip{f}" pos="{_v(home[f])}" gravcomp="1">{joints}'
-            f'<geom name="tip{f}" type="sphere" size="{_v(t.radius_mm * MM)}" mass="{_v(c.tip_mass_kg)}" '
-            f'group="2" condim="4" friction="{_v(t.friction)}" solref="{_v(t.solref)}" solimp="{_v(t.solimp)}" '
-            f'rgba="{_v(FINGER_RGBA[f])}"/>'
+            f'<body name="tip{f}" pos="{values(home[f])}" gravcomp="1">{joints}'
+            f'<geom name="tip{f}" type="sphere" size="{values(t.radius_mm * MM)}" mass="{values(c.tip_mass_kg)}" '
+            f'group="2" condim="4" friction="{values(t.friction)}" solref="{values(t.solref)}" '
+            f'solimp="{values(t.solimp)}" '
+            f'rgba="{values(FINGER_RGBA[f])}"/>'
             f'<site name="tip{f}" size="0.001"/></body>'
         )
         for a in "xyz":
             acts.append(
-                f'<position name="tip{f}_{a}" joint="tip{f}_{a}" kp="{_v(c.stiffness_n_per_m)}" '
-                f'kv="{_v(c.damping_ns_per_m)}" forcerange="{_v((-c.force_limit_n, c.force_limit_n))}"/>'
+                f'<position name="tip{f}_{a}" joint="tip{f}_{a}" kp="{values(c.stiffness_n_per_m)}" '
+                f'kv="{values(c.damping_ns_per_m)}" forcerange="{values((-c.force_limit_n, c.force_limit_n))}"/>'
             )
     return f"""<mujoco model="tilde_world">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{_v(config.timestep_s)}" integrator="implicitfast" cone="elliptic" impratio="5"/>
-  <default><geom solref="{_v(config.contact_solref)}"/></default>
+  <option timestep="{values(config.timestep_s)}" integrator="implicitfast" cone="elliptic" impratio="5"/>
+  <default><geom solref="{values(config.contact_solref)}"/></default>
   <visual>
     <quality shadowsize="0" offsamples="0"/>
-    <global offwidth="{max(w, 640)}" offheight="{max(h, 480)}" fovy="{_v(config.camera_fovy_deg)}"/>
+    <global offwidth="{max(w, 640)}" offheight="{max(h, 480)}" fovy="{values(config.camera_fovy_deg)}"/>
     <headlight ambient="0.45 0.45 0.45" diffuse="0.5 0.5 0.5" specular="0 0 0"/>
   </visual>
   <asset>
@@ -141,13 +138,13 @@ def build_mjcf(kin: HandKinematics, config: WorldConfig, task_xml: str = "", tas
     {task_assets}
   </asset>
   <worldbody>
-    <light name="palm_light" pos="0 0 {_v(palm_z)}" dir="0 0 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
+    <light name="palm_light" pos="0 0 {values(palm_z)}" dir="0 0 -1" diffuse="0.5 0.5 0.5" castshadow="false"/>
     <geom name="table" type="plane" size="0.3 0.3 0.01" material="table"
-          friction="{_v(config.table_friction)} 0.005 0.0001"/>
-    <body name="hand" pos="0 0 {_v(palm_z)}">
-      <camera name="in_hand" pos="0 0 0" mode="fixed" fovy="{_v(config.camera_fovy_deg)}"/>
+          friction="{values(config.table_friction)} 0.005 0.0001"/>
+    <body name="hand" pos="0 0 {values(palm_z)}">
+      <camera name="in_hand" pos="0 0 0" mode="fixed" fovy="{values(config.camera_fovy_deg)}"/>
       <geom name="palm" type="cylinder" group="1" contype="0" conaffinity="0"
-            size="{_v((g.finger_radius_mm + g.base_radius_mm + 6.0) * MM)} 0.002" pos="0 0 0.004"
+            size="{values((g.finger_radius_mm + g.base_radius_mm + 6.0) * MM)} 0.002" pos="0 0 0.004"
             rgba="0.2 0.2 0.22 1"/>
       {"".join(bases)}
       {"".join(tips)}

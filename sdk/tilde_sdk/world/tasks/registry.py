@@ -1,6 +1,13 @@
-"""What the evaluation suite needs to know about each world task: how to build it (with a held-out
-object), its expert, the rest pose episodes start from, episode lengths, and the figure its table
-reports (the error `success()` judges)."""
+"""The world's tasks by name, with what recording, running and scoring each one needs (the evaluation
+suite's registry; it needs nothing of the policy): how to build the task (with the training object or
+a held-out one), its expert's settings (the multimodal expert and the rest pose episodes start from),
+the held-out objects, episode lengths, the info() figure its tables report, and the task the
+demonstrations are recorded in.
+
+    spec = task_spec("cap_twist")
+    world = World(spec.task(spec.test_objects[0]))
+    expert = spec.expert()(world, rng, spec.rest())
+"""
 
 from __future__ import annotations
 
@@ -10,12 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from tilde_policy.evaluation.direct import ExpertFactory
-from tilde_policy.world_demo import DemoConfig
-from tilde_sdk.sim.world import BlockSlide, CapTwist, ObjectSpec, Task, World
-from tilde_sdk.sim.world.cap_expert import CapTwistExpert, CapTwistExpertConfig, cap_rest_joints
-from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
-from tilde_sdk.sim.world.shape_insert import FlowerSpec, ShapeInsert, ShapeInsertExpert, ShapeInsertExpertConfig
+from ..tip_control import ExpertConfig, ExpertFactory, TipPathExpert
+from .base import ObjectSpec, Task
+from .block_slide import DEMO_NEAR_START_P, BlockSlide, BlockSlideExpertConfig
+from .cap_twist import CapTwist, CapTwistExpertConfig
+from .shape_insert import FlowerSpec, ShapeInsert, ShapeInsertExpertConfig
 
 F64 = npt.NDArray[np.float64]
 
@@ -24,8 +30,7 @@ F64 = npt.NDArray[np.float64]
 class TaskSpec:
     name: str
     task: Callable[[ObjectSpec | None], Task]  # None: the training object
-    expert: Callable[[], ExpertFactory]  # the multimodal expert
-    rest: Callable[[], F64]
+    expert_config: ExpertConfig[TipPathExpert]  # the multimodal expert's settings
     test_objects: tuple[ObjectSpec, ...]
     episode_time_s: float  # demonstrations (the expert is done well inside it)
     eval_time_s: float
@@ -33,32 +38,19 @@ class TaskSpec:
     error_label: str  # its column heading
     demo_task: Callable[[], Task] | None = None  # the task the demonstrations are recorded in (None: task(None))
 
+    def expert(self) -> ExpertFactory:
+        """(world, rng, start joints) -> the expert of one episode."""
+        return self.expert_config.make
+
+    def rest(self) -> F64:
+        """The rest pose (12 joint travels, mm) the episodes start from: the expert's."""
+        return self.expert_config.rest_joints()
+
     def demonstration_task(self) -> Task:
         return self.demo_task() if self.demo_task is not None else self.task(None)
 
     def error(self, info: dict[str, float]) -> float:
         return abs(float(info[self.error_key]))
-
-
-def _block_slide_expert() -> ExpertFactory:
-    def make(world: World, rng: np.random.Generator, start: F64) -> BlockSlideExpert:
-        return BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes="any"), start)
-
-    return make
-
-
-def _cap_twist_expert() -> ExpertFactory:
-    def make(world: World, rng: np.random.Generator, start: F64) -> CapTwistExpert:
-        return CapTwistExpert(world, rng, CapTwistExpertConfig(), start)
-
-    return make
-
-
-def _shape_insert_expert() -> ExpertFactory:
-    def make(world: World, rng: np.random.Generator, start: F64) -> ShapeInsertExpert:
-        return ShapeInsertExpert(world, rng, ShapeInsertExpertConfig(), start)
-
-    return make
 
 
 def _shape_insert(obj: ObjectSpec | None) -> ShapeInsert:
@@ -70,22 +62,20 @@ def _shape_insert(obj: ObjectSpec | None) -> ShapeInsert:
 TASK_SPECS: dict[str, TaskSpec] = {
     "block_slide": TaskSpec(
         "block_slide",
-        lambda obj: BlockSlide(obj),
-        _block_slide_expert,
-        rest_joints,
+        BlockSlide,
+        BlockSlideExpertConfig(modes="any"),
         BlockSlide.TEST_OBJECTS,
         episode_time_s=6.0,
         eval_time_s=6.0,
         error_key="distance_mm",
         error_label="mean distance to goal (mm)",
         # As the main job records them: a share start with the block a few mm short (docs/world.md).
-        demo_task=lambda: BlockSlide(near_start_p=DemoConfig().near_start_p),
+        demo_task=lambda: BlockSlide(near_start_p=DEMO_NEAR_START_P),
     ),
     "cap_twist": TaskSpec(
         "cap_twist",
-        lambda obj: CapTwist(obj),
-        _cap_twist_expert,
-        cap_rest_joints,
+        CapTwist,
+        CapTwistExpertConfig(),
         CapTwist.TEST_OBJECTS,
         episode_time_s=6.0,
         eval_time_s=7.0,
@@ -95,8 +85,7 @@ TASK_SPECS: dict[str, TaskSpec] = {
     "shape_insert": TaskSpec(
         "shape_insert",
         _shape_insert,
-        _shape_insert_expert,
-        lambda: ShapeInsertExpertConfig().rest_joints(),
+        ShapeInsertExpertConfig(),
         ShapeInsert.TEST_OBJECTS,
         episode_time_s=9.0,
         eval_time_s=10.0,
@@ -111,3 +100,6 @@ def task_spec(name: str) -> TaskSpec:
         return TASK_SPECS[name]
     except KeyError:
         raise ValueError(f"unknown task {name!r}; the suite has {', '.join(TASK_SPECS)}") from None
+
+
+__all__ = ["TASK_SPECS", "TaskSpec", "task_spec"]

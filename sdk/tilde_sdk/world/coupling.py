@@ -26,8 +26,8 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...hand.geometry import N_FINGERS
-from .model import MM
+from ..hand.geometry import N_FINGERS
+from .mjcf import MM
 
 F64 = npt.NDArray[np.float64]
 

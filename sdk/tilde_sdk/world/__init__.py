@@ -2,7 +2,9 @@
 
 The fingertips follow the FK of the (virtual or real) DeltaHand's measured joints through a
 compliant, force-limited coupling; an in-hand camera renders 240x320 RGB; tasks add objects,
-randomised resets and success checks. See world.py for a start.
+randomised resets and success checks, each with a scripted expert (tasks/; the expert base and one
+episode without boards: tip_control.py). See world.py for a start. It drives no board itself: the
+virtual boards are tilde_sdk.sim's.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import warnings
 if "MUJOCO_GL" not in os.environ:
     if "mujoco" in sys.modules and not os.environ.get("DISPLAY"):
         warnings.warn(
-            "mujoco was imported before tilde_sdk.sim.world with MUJOCO_GL unset, so it chose GLFW, which needs "
+            "mujoco was imported before tilde_sdk.world with MUJOCO_GL unset, so it chose GLFW, which needs "
             "a display: set MUJOCO_GL=egl (or osmesa) before importing mujoco to render headless",
             RuntimeWarning,
             stacklevel=2,
@@ -26,14 +28,13 @@ if "MUJOCO_GL" not in os.environ:
 from .camera import InHandCamera, Intrinsics, hand_camera, render_callable
 from .coupling import FingertipCoupling
 from .model import CouplingConfig, TipConfig, WorldConfig, build_mjcf
-from .shape_insert import FlowerSpec, ShapeInsert
-from .tasks import TASKS, BlockSlide, CapTwist, ObjectSpec, Task
+from .tasks.base import ObjectSpec, Task
+from .tasks.block_slide import BlockSlide
+from .tasks.cap_twist import CapTwist
+from .tasks.shape_insert import FlowerSpec, ShapeInsert
 from .world import JointSource, World
 
-TASKS[ShapeInsert.name] = ShapeInsert  # its own module (it builds on tasks.py)
-
 __all__ = [
-    "TASKS",
     "BlockSlide",
     "CapTwist",
     "CouplingConfig",

@@ -20,11 +20,11 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from ...hand.kinematics import N_JOINTS, HandKinematics
-from ...protocol import messages as m
+from ..hand.kinematics import N_JOINTS, HandKinematics
+from ..protocol import messages as m
 from .coupling import FingertipCoupling
 from .model import WorldConfig, build_mjcf
-from .tasks import Task
+from .tasks.base import Task
 
 F64 = npt.NDArray[np.float64]
 

@@ -1,5 +1,5 @@
-"""Scripted experts for the world's tasks: noisy, multimodal demonstrators that plan fingertip paths
-from the task's state and give joint travels (mm), i.e. TeleHand slider poses.
+"""The Block Slide scripted expert: a noisy, multimodal demonstrator that plans fingertip paths from
+the task's state and gives joint travels (mm), i.e. TeleHand slider poses.
 
     expert = BlockSlideExpert(world, rng)          # after world.reset(...): reads the block and goal
     rig.operator.play(expert.pose)                 # the sliders follow; twin mode moves the DeltaHand
@@ -51,11 +51,11 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from ...hand.geometry import N_FINGERS
-from ...hand.kinematics import HandKinematics, UnreachableError
-from .tasks import BlockSlide
-from .tip_control import MAX_CALL_DT_S, TipPathExpert, run_in_world
-from .world import World
+from ....hand.geometry import N_FINGERS
+from ....hand.kinematics import UnreachableError
+from ...tip_control import ExpertConfig, TipPathExpert
+from ...world import World
+from .task import BlockSlide
 
 F64 = npt.NDArray[np.float64]
 # Plans must reach this much further along the push than the nominal push target: the block turns
@@ -70,9 +70,11 @@ STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see 
 
 
 @dataclass(frozen=True)
-class BlockSlideExpertConfig:
+class BlockSlideExpertConfig(ExpertConfig["BlockSlideExpert"]):
     """Ranges (lo, hi) are drawn uniformly once per episode. Heights are hand frame z (the table is at
-    -palm height, -64 mm in the reference build; a 20 mm block's top at -44)."""
+    -palm height, -64 mm in the reference build; a 20 mm block's top at -44). The rest pose the
+    episodes start from (ExpertConfig's, each tip 8 mm outward from its home, 45 mm below the palm) is
+    clear of a block anywhere within ~10 mm of the hand centre at any yaw."""
 
     push_z_mm: tuple[float, float] = (-46.0, -45.0)  # tip centre 18-19 mm above the table: below the top, most reach
     approach_speed_mm_s: tuple[float, float] = (30.0, 40.0)
@@ -98,24 +100,14 @@ class BlockSlideExpertConfig:
     early_stop_mm: tuple[float, float] = (4.5, 8.0)  # ...this far from the goal (then the retry finishes)
     align_tol_mm: float = 1.0  # the pushers are "lined up" within this of their approach point
     realign_mm: float = 2.0  # pushing, the block drifted this far off the line: line up again
-    # The rest pose the episodes start from: each tip this far outward from its home, at this height,
-    # clear of a block anywhere within ~10 mm of the hand centre at any yaw.
     # Which push configurations the planner may draw from: "any" (single fingers and pairs: the most
     # modes), "pairs" or "singles".
     modes: str = "any"
-    rest_out_mm: float = 8.0
-    rest_z_mm: float = -45.0
 
-
-def rest_joints(config: BlockSlideExpertConfig | None = None, kinematics: HandKinematics | None = None) -> F64:
-    """The rest pose (12 joint travels, mm): fingertips out from home, above the table, clear of the block."""
-    c = config if config is not None else BlockSlideExpertConfig()
-    kin = kinematics if kinematics is not None else HandKinematics()
-    home = kin.home()
-    tips = home.copy()
-    tips[:, :2] += c.rest_out_mm * home[:, :2] / np.linalg.norm(home[:, :2], axis=1, keepdims=True)
-    tips[:, 2] = c.rest_z_mm
-    return kin.ik(tips).reshape(3 * N_FINGERS)
+    def make(
+        self, world: World, rng: np.random.Generator, start_joints_mm: npt.ArrayLike | None = None
+    ) -> BlockSlideExpert:
+        return BlockSlideExpert(world, rng, self, start_joints_mm)
 
 
 @dataclass(frozen=True)
@@ -168,9 +160,9 @@ class BlockSlideExpert(TipPathExpert):
         if c.early_stop_p > 0.0 and rng.random() < c.early_stop_p:
             self.early_stop = u(c.early_stop_mm)
         self.retries = 0
-        start = rest_joints(c, self.kin) if start_joints_mm is None else np.asarray(start_joints_mm, dtype=np.float64)
+        start = c.rest_joints(self.kin) if start_joints_mm is None else np.asarray(start_joints_mm, dtype=np.float64)
         self._cmd: F64 = self.kin.fk(start)  # the commanded fingertips (4, 3), rate-limited
-        self._rest_tips: F64 = self.kin.fk(rest_joints(c, self.kin))
+        self._rest_tips: F64 = self.kin.fk(c.rest_joints(self.kin))
         self._joints: F64 = start.reshape(3 * N_FINGERS).copy()
         self.park: F64 = self._park_tips()
         self._aim_from(self._block()[0])
@@ -533,26 +525,9 @@ class BlockSlideExpert(TipPathExpert):
         self.phase = "approach"
 
 
-def run_expert_in_world(
-    world: World,
-    rng: np.random.Generator,
-    duration_s: float = 6.0,
-    dt: float = 0.02,
-    joint_speed_mm_s: float = 28.0,
-    config: BlockSlideExpertConfig | None = None,
-) -> tuple[bool, BlockSlideExpert]:
-    """One Block Slide episode without boards from the rest pose (`tip_control.run_in_world`)."""
-    return run_in_world(
-        world, rng, lambda w, r, s: BlockSlideExpert(w, r, config, s), rest_joints(config), duration_s, dt,
-        joint_speed_mm_s,
-    )  # fmt: skip
-
-
 __all__ = [
-    "MAX_CALL_DT_S",
+    "COMFORT_MARGIN_MM",
     "BlockSlideExpert",
     "BlockSlideExpertConfig",
     "PushMode",
-    "rest_joints",
-    "run_expert_in_world",
 ]
