@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import argparse
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
 import torch
 
-from tilde_policy.tasks.marker_experiment import ExperimentSizes, run_experiment
+# The experiment is test support (policy/tests/support/), not part of the installed package.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "policy" / "tests"))
+
+from support.marker_experiment import ExperimentSizes, run_experiment
 
 
 def main(argv: list[str] | None = None) -> int:

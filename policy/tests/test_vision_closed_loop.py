@@ -3,7 +3,7 @@
 A synthetic camera shows a marker at a random place in finger 0's workspace; scripted demos (min-jerk
 from the rest pose to IK(marker)) are recorded through the SDK on the virtual DeltaHand, built into a
 replay buffer, and a compact DP is trained on them with and without the camera. Both run closed-loop
-through the policy runner on markers never seen in training (tilde_policy.tasks.marker_experiment).
+through the policy runner on markers never seen in training (support/marker_experiment.py).
 Every episode starts from the same rest pose, so only the image says where to go: the DP with the
 camera must bring finger 0's fingertip (FK of the measured joints) within TOLERANCE_MM = 4 mm (3-D)
 of >= 80 % of the markers; the state-only DP must do clearly worse.
@@ -17,8 +17,7 @@ from pathlib import Path
 
 import pytest
 import torch
-
-from tilde_policy.tasks.marker_experiment import ExperimentSizes, run_experiment
+from support.marker_experiment import ExperimentSizes, run_experiment
 
 SIZES = ExperimentSizes(n_demos=32, dp_steps=600, state_only_steps=250, n_eval=10, n_eval_state_only=6)
 # The DP must reach >= 80 % (the issue's figure). The state-only DP cannot know the marker: the best it

@@ -24,7 +24,12 @@ from tilde_policy.data.in_memory import InMemoryWindows
 from tilde_policy.models import make_policy
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy
 from tilde_policy.runner.observation import LatestFrames
-from tilde_policy.tasks.marker_reach import (
+from tilde_policy.train import seed_everything, train
+from tilde_sdk.clients.deltahand import DeltaHand
+from tilde_sdk.dataset import BuildConfig, build_replay_buffer
+from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
+
+from .marker_reach import (
     TOLERANCE_MM,
     MarkerScene,
     ReachOutcome,
@@ -33,10 +38,6 @@ from tilde_policy.tasks.marker_reach import (
     record_demos,
     reset_hand,
 )
-from tilde_policy.train import seed_everything, train
-from tilde_sdk.clients.deltahand import DeltaHand
-from tilde_sdk.dataset import BuildConfig, build_replay_buffer
-from tilde_sdk.sim.deltahand_sim import VirtualDeltaHand
 
 CAMERA = "in_hand"
 FRAME_SIZE = (48, 64)  # (h, w) stored in the replay buffer: 0.8 mm per px of the 38 x 51 mm view
