@@ -2,7 +2,7 @@
 
 1. bring up the virtual rig (the real TeleHand image in simavr, twin UART, virtual DeltaHand) and the
    MuJoCo world, which follows the DeltaHand's measured joints in a background thread (50 Hz);
-2. record N demonstrations: a scripted expert (tilde_sdk.sim.world.experts) moves the TeleHand's
+2. record N demonstrations: a scripted expert (tilde_sdk.world.tasks.block_slide) moves the TeleHand's
    sliders, twin mode carries the motion to the DeltaHand, the recorder takes sliders, targets, joint
    states and the world's in-hand camera; each episode resets the world with its own seed and ends
    once the expert is done and home (`done_hold_s`), as an operator presses "next";

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tilde_sdk.world.tasks.block_slide import DEMO_NEAR_START_P
+
 CAMERA = "in_hand"
 DEMO_SEED, EVAL_SEED = 0, 100_000  # evaluation resets never seen in the demonstrations
 
@@ -36,7 +38,7 @@ class DemoConfig:
     expert_modes: str = "any"  # BlockSlideExpertConfig.modes: "any" is the multimodal expert (docs/world.md)
     # The share of demonstrations that start with the block 4.5-8 mm short of the goal, the hand at
     # rest (BlockSlide.near_start_p): where a policy that stopped short ends up (docs/world.md).
-    near_start_p: float = 0.2
+    near_start_p: float = DEMO_NEAR_START_P
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.

@@ -25,8 +25,8 @@ from tilde_policy.pipeline.rig import HeldFor, WorldFollower, at, hand_and_world
 from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy, warm_up
 from tilde_sdk.camera import Camera
 from tilde_sdk.clients.deltahand import DeltaHand
-from tilde_sdk.sim.world import World
-from tilde_sdk.sim.world.experts import rest_joints
+from tilde_sdk.world import World
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig
 
 
 @contextmanager
@@ -68,7 +68,7 @@ def evaluate(
     # the world, the camera and the board simulator a second thread mostly waits for a core.
     torch.set_num_threads(1)
     warm_up(lp)
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     out: list[EvalEpisode] = []
     with stage_progress(con) as bar:
         task = bar.add_task("evaluation", total=cfg.n_eval, info="")

@@ -22,8 +22,8 @@ from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, SessionStatus
 from tilde_sdk.recorder.keys import EpisodeKey, QueueKeys
 from tilde_sdk.sim.rig import VirtualRig
-from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import BlockSlideExpert, BlockSlideExpertConfig, rest_joints
+from tilde_sdk.world import BlockSlide, World
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpert, BlockSlideExpertConfig
 
 
 def record_demos(
@@ -38,7 +38,7 @@ def record_demos(
 ) -> tuple[SessionResult, list[bool]]:
     """N episodes through the real pipeline; returns the session's result and the expert's success per
     episode (the task's check when each episode ends)."""
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
     expert_ok: list[bool] = []
     state: dict[str, Any] = {"near": 0}
     keys = QueueKeys()  # "next" once the expert is done and home: the operator ends the episode

@@ -21,7 +21,7 @@ from tilde_sdk.clients.telehand import TeleHand
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim import VirtualDeltaHand
 from tilde_sdk.sim.rig import VirtualRig
-from tilde_sdk.sim.world import World, hand_camera
+from tilde_sdk.world import World, hand_camera
 
 F64 = npt.NDArray[np.float64]
 

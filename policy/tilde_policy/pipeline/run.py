@@ -21,9 +21,9 @@ from tilde_policy.pipeline.results import DemoResult
 from tilde_policy.pipeline.rig import measured, rig_and_world
 from tilde_policy.pipeline.train import train_policy
 from tilde_sdk.dataset import BuildConfig, ReplayBuffer, build_replay_buffer
-from tilde_sdk.sim.world import BlockSlide, World
-from tilde_sdk.sim.world.experts import rest_joints
 from tilde_sdk.twin import engage
+from tilde_sdk.world import BlockSlide, World
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig
 
 
 def _fresh(out: Path) -> None:
@@ -43,7 +43,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     res = DemoResult(out)
     losses: list[tuple[int, float]] = []
     t_all = time.perf_counter()
-    rest = rest_joints()
+    rest = BlockSlideExpertConfig().rest_joints()
 
     con.print("[bold][1/5][/] virtual rig (simavr TeleHand ⇄ twin UART ⇄ virtual DeltaHand) and the MuJoCo world")
     t = time.perf_counter()
