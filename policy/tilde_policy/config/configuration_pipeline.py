@@ -22,13 +22,13 @@ class DemoConfig:
     reset_time_s: float = 0.5  # the hand is home by then (the expert ends there); the next scene is set up in it
     # 10 s, not 7: the episodes that failed at 7 s were mostly still pushing, 4-6 mm out (three
     # checkpoints, 40 unseen resets without boards: 31->36, 36->38, 30->31/40 at 7->10 s; 14 s adds
-    # one more). The paper's Block Slide demonstrations took ~17 s (docs/world.md).
+    # one more). The paper's Block Slide demonstrations took ~17 s (docs/runs.md).
     eval_time_s: float = 10.0
     # An episode ends once it is done, held this long, as an operator presses "next" (LeRobot's right
     # arrow): a demonstration once the expert is home, an evaluation once the block is in the goal
     # with the hand home. None runs every episode to its time limit. The recorded tail still gives
     # "done, stay" windows (1 s: 10 steps at 10 Hz); the job records in ~280 s instead of ~327 and
-    # evaluates in 137-160 s instead of ~160 (docs/world.md).
+    # evaluates in 137-160 s instead of ~160 (docs/runs.md).
     done_hold_s: float | None = 1.0
     image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1 mm per px at the block top
     batch_size: int = 64
@@ -46,11 +46,11 @@ class DemoConfig:
     # One observation step, not DP's two: as good within the spread (two rig datasets trained both
     # ways, 40 unseen resets without boards: 33 and 37/40 with two, 37 and 30/40 with one) and half
     # the encoder and loader work, so training takes ~407 s instead of 519-638 s in the job; that
-    # pays for the 30 evaluation episodes (docs/world.md).
+    # pays for the 30 evaluation episodes (docs/runs.md).
     n_obs_steps: int = 1
     # 1.2 s executed per chunk: every new chunk is a fresh draw between pushing on and going home, and
     # fewer draws stop short less often (one checkpoint, 40 board-less resets: 4 steps 18/40, 8 steps
-    # 27/40, 12 steps 34/40, 15 steps 34/40; through the rig 8 steps 70 %, 12 steps 90 %; docs/world.md).
+    # 27/40, 12 steps 34/40, 15 steps 34/40; through the rig 8 steps 70 %, 12 steps 90 %; docs/runs.md).
     n_action_steps: int = 12
     # Training windows hold at least this many real actions after the observations (DataConfig's
     # n_action_steps): 12 adds windows padded with the hand at rest, which taught stopping (the same

@@ -27,7 +27,7 @@ MAX_CALL_DT_S = 0.05
 # Experts decide at this fixed period whatever their caller's rate (the board-less recordings' 40 Hz).
 # Asked at the scripted operator's ~200 Hz against a world that steps at 50 Hz, the phase machine
 # re-decided on block states that had not moved since its last call and realigned and replanned about
-# twice as often (docs/world.md), so the rig's demonstrations pushed differently from the suite's.
+# twice as often (docs/runs.md), so the rig's demonstrations pushed differently from the suite's.
 DECIDE_S = 0.025
 
 

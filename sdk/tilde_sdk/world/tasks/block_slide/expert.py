@@ -63,7 +63,7 @@ F64 = npt.NDArray[np.float64]
 PLAN_MARGIN_MM = 3.0
 # Among the modes that push to the goal, those with this much reach to spare there (beyond the push's
 # depth) are drawn first: a policy's push runs a little off the expert's, and the single-finger pushes
-# with 3-4 mm to spare were where trained policies ran a joint into its limit and stuck (docs/world.md).
+# with 3-4 mm to spare were where trained policies ran a joint into its limit and stuck (docs/runs.md).
 COMFORT_MARGIN_MM = 6.0
 MAX_REALIGNS = 2  # line-ups in one segment before it gives up and replans (a block that keeps drifting)
 STALL_S = 0.3  # a target out of reach this long: the phase gives up on it (see _desired)
