@@ -161,7 +161,8 @@ class Device:
     def _on_data(self, data: bytes, now: float) -> None:
         with self._decode_lock:
             packets = self.decoder.feed(data)
-        self._counters.add("bytes", len(data))
+        with self._counters.lock:
+            self._counters.stats.bytes += len(data)
         for pkt in packets:
             self._counters.count_frame(pkt, now)
             self._subs.deliver(Received(now, pkt.seq, pkt.message))
