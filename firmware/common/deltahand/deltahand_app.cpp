@@ -11,25 +11,11 @@ using proto::Port;
 
 App::App(Storage& storage, drivers::AdcBank& adc, control::MotorOutput& motors, HostQueue& host_tx,
          TwinQueue& twin_tx, BoardInfo info)
-    : storage_(storage),
-      motors_(motors),
-      adc_(adc),
-      host_(host_tx),
-      twin_tx_(twin_tx),
-      info_(info),
-      config_(),
-      controller_() {
-  config_defaults(config_);
-}
+    : Services(storage, host_tx, twin_tx), motors_(motors), adc_(adc), info_(info), controller_() {}
 
 void App::begin(uint32_t now_us) {
-  host_rx_ = proto::StreamDecoder();
-  twin_rx_ = proto::StreamDecoder();
-  host_.reset();
-  twin_tx_.consume(twin_tx_.size());
-  config_defaults(config_);
-  calibration_defaults_ = !config_load(storage_, config_);
-  dirty_ = false;
+  boot_links();
+  boot_config();
   bus_changed_ = true;
   controller_.reset();
   apply_config();
@@ -76,6 +62,8 @@ void App::apply_config() {
   c.stall_motion_um = config_.stall_motion_um;
   controller_.configure(c);
   period_us_ = 1000000UL / config_.control_hz;
+  bus_changed_ = bus_changed_ || applied_khz_ != config_.i2c_khz;
+  applied_khz_ = config_.i2c_khz;
 }
 
 uint32_t App::capabilities() const {
@@ -91,18 +79,12 @@ bool App::take_bus_change() {
 }
 
 uint16_t App::status() const {
-  uint16_t s = 0;
-  if (calibration_defaults_) {
-    s = static_cast<uint16_t>(s | proto::status::kCalibrationDefaults);
-  }
+  uint16_t s = config_status();
   if (controller_.mode() == Mode::TWIN) {
     s = static_cast<uint16_t>(s | proto::status::kTwinEnabled);
   }
   if (controller_.fault_flags() != 0U) {
     s = static_cast<uint16_t>(s | proto::status::kFaultLatched);
-  }
-  if (dirty_) {
-    s = static_cast<uint16_t>(s | proto::status::kConfigDirty);
   }
   return s;
 }
@@ -258,15 +240,7 @@ void App::send_faults(uint32_t now_us) {
   }
 }
 
-// ---- protocol ----------------------------------------------------------------------
-
-void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
-  feed_frames(host_rx_, data, n, [&](const FrameView& f) { handle(f, Port::HOST, now_us); });
-}
-
-void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
-  feed_frames(twin_rx_, data, n, [&](const FrameView& f) { handle(f, Port::TWIN, now_us); });
-}
+// ---- the requests that are the DeltaHand's own ------------------------------------
 
 namespace {
 
@@ -279,7 +253,7 @@ bool idle_only(uint16_t id) {
 
 }  // namespace
 
-void App::handle(const FrameView& f, Port port, uint32_t now_us) {
+void App::frame(const FrameView& f, Port port, uint32_t now_us) {
   if (f.id == proto::SetTargets::kId) {
     proto::SetTargets t;
     if (!proto::unpack(f.payload, f.len, t)) {
@@ -295,175 +269,71 @@ void App::handle(const FrameView& f, Port port, uint32_t now_us) {
     return;
   }
   // The twin link carries targets only; anything else on it is counted and dropped.
-  if (port != Port::HOST) {
-    return;
-  }
-  switch (f.id) {
-    case proto::Hello::kId:
-      host_.info(info_.kind, info_.uid, capabilities(), status());
-      break;
-    case proto::Ping::kId:
-      host_.pong(f, now_us);
-      break;
-    case proto::SetMode::kId: {
-      proto::SetMode m{};
-      if (!host_.take(f, m)) {
-        break;
-      }
-      if (!proto::is_valid_mode(m.mode)) {
-        host_.nack(f, Error::BAD_VALUE, m.mode);
-        break;
-      }
-      const Error e = controller_.set_mode(static_cast<Mode>(m.mode), now_us, motors_);
-      if (e != Error::NONE) {
-        host_.nack(f, e, m.mode);
-        break;
-      }
-      boot_twin_ = false;
-      host_.ack(f);
-      break;
-    }
-    case proto::ConfigGet::kId:
-      host_.config_get(f, [this](uint16_t param, uint8_t index, int32_t& value) {
-        return config_get(config_, param, index, value);
-      });
-      break;
-    case proto::ConfigSet::kId: {
-      proto::ConfigSet s{};
-      if (!host_.take(f, s)) {
-        break;
-      }
-      if (idle_only(s.param) && controller_.mode() != Mode::IDLE) {
-        host_.nack(f, Error::BAD_MODE, s.param);
-        break;
-      }
-      uint16_t detail = 0;
-      const uint16_t old_khz = config_.i2c_khz;
-      const Error e = config_set(config_, s.param, s.index, s.value, detail);
-      if (e != Error::NONE) {
-        host_.nack(f, e, detail);
-        break;
-      }
-      dirty_ = true;
-      bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
-      apply_config();
-      if (s.param == proto::param::kTwinEnable) {
-        // Takes effect now as well as at the next boot.
-        const Mode m = controller_.mode();
-        if (config_.twin_enable != 0U && m != Mode::TWIN) {
-          const Error me = controller_.set_mode(Mode::TWIN, now_us, motors_);
-          if (me != Error::NONE) {
-            host_.nack(f, me, s.param);
-            break;
-          }
-        } else if (config_.twin_enable == 0U && m == Mode::TWIN) {
-          controller_.set_mode(Mode::POSITION, now_us, motors_);
-        }
-      }
-      int32_t value = 0;
-      config_get(config_, s.param, s.index, value);
-      host_.config_value(s.param, s.index, value);
-      break;
-    }
-    case proto::ConfigStore::kId: {
-      proto::ConfigStore s{};
-      if (!host_.take(f, s)) {
-        break;
-      }
-      handle_config_store(f, s.action);
-      break;
-    }
-    case proto::StatsGet::kId: {
-      proto::StatsGet g{};
-      if (!host_.take(f, g)) {
-        break;
-      }
-      if (!proto::is_valid_port(g.port)) {
-        host_.nack(f, Error::BAD_VALUE, g.port);
-        break;
-      }
-      send_stats(static_cast<Port>(g.port), now_us);
-      break;
-    }
-    case proto::FaultClear::kId: {
-      proto::FaultClear c{};
-      if (!host_.take(f, c)) {
-        break;
-      }
-      if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::CALIBRATION_DEFAULTS))) != 0U) {
-        calibration_defaults_ = false;
-      }
-      controller_.clear_faults(c.mask);
-      if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::MOTOR_BOARD_LOST))) != 0U) {
-        boards_reported_ = 0;  // a wing still down is reported again at the next step
-      }
-      host_.ack(f);
-      break;
-    }
-    default:
-      host_.nack(f, Error::UNKNOWN_MESSAGE, f.id);
-      break;
-  }
+  Services::frame(f, port, now_us);
 }
 
-void App::handle_config_store(const FrameView& f, uint8_t action) {
+bool App::request(const FrameView& f, uint32_t now_us) {
+  if (f.id != proto::SetMode::kId) {
+    return false;
+  }
+  proto::SetMode m{};
+  if (!host_.take(f, m)) {
+    return true;
+  }
+  if (!proto::is_valid_mode(m.mode)) {
+    host_.nack(f, Error::BAD_VALUE, m.mode);
+    return true;
+  }
+  const Error e = controller_.set_mode(static_cast<Mode>(m.mode), now_us, motors_);
+  if (e != Error::NONE) {
+    host_.nack(f, e, m.mode);
+    return true;
+  }
+  boot_twin_ = false;
+  host_.ack(f);
+  return true;
+}
+
+Error App::config_gate(uint16_t param) const {
+  return idle_only(param) && controller_.mode() != Mode::IDLE ? Error::BAD_MODE : Error::NONE;
+}
+
+Error App::config_effect(uint16_t param, uint32_t now_us) {
+  if (param != proto::param::kTwinEnable) {
+    return Error::NONE;
+  }
+  // Takes effect now as well as at the next boot.
+  const Mode m = controller_.mode();
+  if (config_.twin_enable != 0U && m != Mode::TWIN) {
+    return controller_.set_mode(Mode::TWIN, now_us, motors_);
+  }
+  if (config_.twin_enable == 0U && m == Mode::TWIN) {
+    controller_.set_mode(Mode::POSITION, now_us, motors_);
+  }
+  return Error::NONE;
+}
+
+Error App::store_gate(uint8_t action, uint16_t& detail) const {
   if (action != static_cast<uint8_t>(proto::ConfigAction::SAVE) && controller_.mode() != Mode::IDLE) {
-    host_.nack(f, Error::BAD_MODE, action);  // LOAD and DEFAULTS may change limits
-    return;
+    detail = action;  // LOAD and DEFAULTS may change limits
+    return Error::BAD_MODE;
   }
-  switch (action) {
-    case static_cast<uint8_t>(proto::ConfigAction::SAVE):
-      if (!config_save(storage_, config_)) {
-        host_.nack(f, Error::STORAGE, 0);
-        return;
-      }
-      calibration_defaults_ = false;
-      dirty_ = false;
-      host_.ack(f);
-      return;
-    case static_cast<uint8_t>(proto::ConfigAction::LOAD): {
-      Config loaded = config_;
-      if (!config_load(storage_, loaded)) {
-        host_.nack(f, Error::STORAGE, 0);
-        return;
-      }
-      const uint16_t old_khz = config_.i2c_khz;
-      config_ = loaded;
-      bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
-      dirty_ = false;
-      apply_config();
-      host_.ack(f);
-      return;
-    }
-    case static_cast<uint8_t>(proto::ConfigAction::DEFAULTS): {
-      const uint16_t old_khz = config_.i2c_khz;
-      config_defaults(config_);
-      bus_changed_ = bus_changed_ || old_khz != config_.i2c_khz;
-      dirty_ = true;
-      apply_config();
-      host_.ack(f);
-      return;
-    }
-    default:
-      host_.nack(f, Error::BAD_VALUE, action);
-      return;
+  return Error::NONE;
+}
+
+void App::faults_cleared(uint16_t mask) {
+  controller_.clear_faults(mask);
+  if ((mask & (1U << static_cast<unsigned>(proto::FaultCode::MOTOR_BOARD_LOST))) != 0U) {
+    boards_reported_ = 0;  // a wing still down is reported again at the next step
   }
 }
 
-void App::send_stats(Port port, uint32_t now_us) {
-  const bool host = port == Port::HOST;
-  const proto::DecodeCounters& c = host ? host_rx_.counters() : twin_rx_.counters();
-  proto::Stats s;
-  // Counted before this STATS frame is queued.
-  fill_link_stats(s, port, now_us, c, rx_lost_[host ? 0 : 1], host ? host_.queue().frames() : twin_tx_.frames(),
-                  host ? host_.queue().dropped() : twin_tx_.dropped());
+void App::loop_stats(proto::Stats& s) {
   s.loop_hz = loop_hz_;
   s.loop_jitter_us = jitter_us_;
   s.loop_overruns = overruns_;
   s.idle_permille = idle_permille_;
-  s.status = status();
   jitter_us_ = 0;  // worst since the last report
-  host_.send(s);
 }
 
 }  // namespace deltahand

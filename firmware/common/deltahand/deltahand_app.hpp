@@ -15,9 +15,9 @@
 #include "control/motor_output.hpp"
 #include "deltahand/deltahand_config.hpp"
 #include "drivers/adc_bank.hpp"
-#include "link/host_link.hpp"
 #include "link/tx_queue.hpp"
 #include "protocol/frame.hpp"
+#include "services/board_services.hpp"
 #include "storage/storage.hpp"
 
 namespace tilde {
@@ -44,7 +44,13 @@ class Observer {
   ~Observer() = default;
 };
 
-class App {
+class App;
+using Services = services::BoardServices<App, Config, HostQueue, TwinQueue>;
+
+// HELLO, PING, CONFIG_*, STATS_GET and FAULT_CLEAR are the board services'
+// (services/board_services.hpp); the app keeps the mode, the targets, the faults and
+// the control loop.
+class App : public Services {
  public:
   // The board builds the drivers on its bus with its wiring (board_map.hpp) and hands
   // them over: `adc` reads the 12 positions, `motors` is the real motor driver
@@ -60,14 +66,8 @@ class App {
   // a control step, a frame); false means the board may idle briefly.
   bool poll(uint32_t now_us);
 
-  void on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us);
-  void on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us);
-
-  // Bytes the board lost before the decoder (UART overrun, full buffer), per port.
-  void set_rx_lost(proto::Port port, uint32_t n) { rx_lost_[port == proto::Port::HOST ? 0 : 1] = n; }
   void set_observer(Observer* o) { observer_ = o; }
 
-  const Config& config() const { return config_; }
   const control::Controller& controller() const { return controller_; }
   uint16_t status() const;
   // INFO's capability bits.
@@ -81,30 +81,31 @@ class App {
   uint32_t transactions() const { return transactions_; }
 
  private:
+  friend Services;
+  // The board services' interface (see there).
+  static constexpr bool kLoadClearsDefaults = false;  // LOAD keeps CALIBRATION_DEFAULTS
+  proto::BoardKind kind() const { return info_.kind; }
+  const services::Uid& uid() const { return info_.uid; }
   void apply_config();
-  void start_cycle(uint32_t now_us);
+  void loop_stats(proto::Stats& s);
+  void frame(const proto::FrameView& f, proto::Port port, uint32_t now_us);
+  bool request(const proto::FrameView& f, uint32_t now_us);
+  proto::Error config_gate(uint16_t param) const;
+  proto::Error config_effect(uint16_t param, uint32_t now_us);
+  proto::Error store_gate(uint8_t action, uint16_t& detail) const;
+  void faults_cleared(uint16_t mask);
+
   void control_step(uint32_t now_us);
   void send_state(uint32_t now_us);
   void send_faults(uint32_t now_us);
-  void handle(const proto::FrameView& f, proto::Port port, uint32_t now_us);
-  void handle_config_store(const proto::FrameView& f, uint8_t action);
-  void send_stats(proto::Port port, uint32_t now_us);
 
-  Storage& storage_;
   control::MotorOutput& motors_;
   drivers::AdcBank& adc_;
-  HostLink<HostQueue> host_;
-  TwinQueue& twin_tx_;
   BoardInfo info_;
-  Config config_;
   control::Controller controller_;
   Observer* observer_ = nullptr;
-  proto::StreamDecoder host_rx_;
-  proto::StreamDecoder twin_rx_;
-  uint32_t rx_lost_[2] = {0, 0};
-  bool calibration_defaults_ = false;
-  bool dirty_ = false;
   bool bus_changed_ = true;
+  uint16_t applied_khz_ = 0;  // I2C_KHZ the bus was last told
   bool boot_twin_ = false;  // TWIN_ENABLE stored: enter TWIN once positions are in
   uint8_t boards_reported_ = 0;  // motor boards down at the last step (MOTOR_BOARD_LOST sent)
   uint32_t ignored_targets_ = 0;

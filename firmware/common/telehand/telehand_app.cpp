@@ -7,19 +7,12 @@ namespace telehand {
 
 using proto::Error;
 using proto::FrameView;
-using proto::Port;
 
-App::App(Storage& storage, Queue& host_tx, Queue& twin_tx)
-    : storage_(storage), config_(), path_(), host_(host_tx), twin_tx_(twin_tx) {
-  config_defaults(config_);
-}
+App::App(Storage& storage, Queue& host_tx, Queue& twin_tx) : Services(storage, host_tx, twin_tx), path_() {}
 
 void App::begin(uint32_t entropy) {
   // Boot: every piece of runtime state starts afresh (begin() may run again).
-  host_rx_ = proto::StreamDecoder();
-  twin_rx_ = proto::StreamDecoder();
-  host_.reset();
-  twin_tx_.consume(twin_tx_.size());
+  boot_links();
   sliders_phase_ = 0;
   twin_phase_ = 0;
   sliders_pending_ = false;
@@ -30,7 +23,7 @@ void App::begin(uint32_t entropy) {
     path_[i].filtered = 0;
     joint_um_[i] = 0;
   }
-  calibration_defaults_ = !config_load(storage_, config_);
+  boot_config();
   if (record_load(storage_, kUidAddr, kUidMagic, 1, uid_, sizeof uid_) != RecordStatus::OK) {
     uint32_t x = entropy != 0U ? entropy : static_cast<uint32_t>(0x2545F491UL);
     for (uint8_t& b : uid_) {
@@ -41,7 +34,6 @@ void App::begin(uint32_t entropy) {
     }
     record_store(storage_, kUidAddr, kUidMagic, 1, uid_, sizeof uid_);
   }
-  dirty_ = false;
   sampler_applied_ = false;
   apply_config();
 }
@@ -102,17 +94,15 @@ bool App::take_sampler_change() {
 }
 
 uint16_t App::status() const {
-  uint16_t s = 0;
-  if (calibration_defaults_) {
-    s = static_cast<uint16_t>(s | proto::status::kCalibrationDefaults);
-  }
+  uint16_t s = config_status();
   if (config_.twin_enable != 0U) {
     s = static_cast<uint16_t>(s | proto::status::kTwinEnabled);
   }
-  if (dirty_) {
-    s = static_cast<uint16_t>(s | proto::status::kConfigDirty);
-  }
   return s;
+}
+
+uint32_t App::capabilities() const {
+  return proto::capability::kSliders | proto::capability::kTwinSource | proto::capability::kPersistentConfig;
 }
 
 void App::compute_joints() {
@@ -191,159 +181,43 @@ bool App::poll() {
   return true;
 }
 
-void App::on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
-  feed_frames(host_rx_, data, n, [&](const FrameView& f) { handle(f, Port::HOST, now_us); });
-}
+// ---- the requests that are the TeleHand's own ------------------------------------
 
-void App::on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us) {
-  feed_frames(twin_rx_, data, n, [&](const FrameView& f) { handle(f, Port::TWIN, now_us); });
-}
-
-void App::handle(const FrameView& f, Port port, uint32_t now_us) {
-  // The twin link carries nothing the TeleHand acts on; its frames are only counted.
-  if (port != Port::HOST) {
-    return;
+bool App::request(const FrameView& f, uint32_t now_us) {
+  (void)now_us;
+  if (f.id != proto::SetMode::kId) {
+    return false;
   }
-  switch (f.id) {
-    case proto::Hello::kId:
-      host_.info(proto::BoardKind::TELEHAND, uid_,
-                 proto::capability::kSliders | proto::capability::kTwinSource | proto::capability::kPersistentConfig,
-                 status());
-      break;
-    case proto::Ping::kId:
-      host_.pong(f, now_us);
-      break;
-    case proto::ConfigGet::kId:
-      host_.config_get(f, [this](uint16_t param, uint8_t index, int32_t& value) {
-        return config_get(config_, param, index, value);
-      });
-      break;
-    case proto::ConfigSet::kId: {
-      proto::ConfigSet s{};
-      if (!host_.take(f, s)) {
-        break;
-      }
-      uint16_t detail = 0;
-      const Error e = config_set(config_, s.param, s.index, s.value, detail);
-      if (e != Error::NONE) {
-        host_.nack(f, e, detail);
-        break;
-      }
-      dirty_ = true;
-      apply_config();
-      int32_t value = 0;
-      config_get(config_, s.param, s.index, value);
-      host_.config_value(s.param, s.index, value);
-      break;
-    }
-    case proto::ConfigStore::kId: {
-      proto::ConfigStore s{};
-      if (!host_.take(f, s)) {
-        break;
-      }
-      handle_config_store(f, s.action);
-      break;
-    }
-    case proto::SetMode::kId: {
-      proto::SetMode m{};
-      if (!host_.take(f, m)) {
-        break;
-      }
-      if (m.mode == static_cast<uint8_t>(proto::Mode::TWIN)) {
-        config_.twin_enable = 1;
-      } else if (m.mode == static_cast<uint8_t>(proto::Mode::IDLE) ||
-                 m.mode == static_cast<uint8_t>(proto::Mode::ESTOP)) {
-        config_.twin_enable = 0;
-      } else {
-        host_.nack(f, proto::is_valid_mode(m.mode) ? Error::BAD_MODE : Error::BAD_VALUE, m.mode);
-        break;
-      }
-      dirty_ = true;
-      host_.ack(f);
-      break;
-    }
-    case proto::StatsGet::kId: {
-      proto::StatsGet g{};
-      if (!host_.take(f, g)) {
-        break;
-      }
-      if (g.port > static_cast<uint8_t>(Port::TWIN)) {
-        host_.nack(f, Error::BAD_VALUE, g.port);
-      } else {
-        send_stats(static_cast<Port>(g.port), now_us);
-      }
-      break;
-    }
-    case proto::FaultClear::kId: {
-      proto::FaultClear c{};
-      if (!host_.take(f, c)) {
-        break;
-      }
-      if ((c.mask & (1U << static_cast<unsigned>(proto::FaultCode::CALIBRATION_DEFAULTS))) != 0U) {
-        calibration_defaults_ = false;
-      }
-      host_.ack(f);
-      break;
-    }
-    default:
-      host_.nack(f, Error::UNKNOWN_MESSAGE, f.id);
-      break;
+  proto::SetMode m{};
+  if (!host_.take(f, m)) {
+    return true;
   }
+  if (m.mode == static_cast<uint8_t>(proto::Mode::TWIN)) {
+    config_.twin_enable = 1;
+  } else if (m.mode == static_cast<uint8_t>(proto::Mode::IDLE) || m.mode == static_cast<uint8_t>(proto::Mode::ESTOP)) {
+    config_.twin_enable = 0;
+  } else {
+    host_.nack(f, proto::is_valid_mode(m.mode) ? Error::BAD_MODE : Error::BAD_VALUE, m.mode);
+    return true;
+  }
+  dirty_ = true;
+  host_.ack(f);
+  return true;
 }
 
-void App::handle_config_store(const FrameView& f, uint8_t action) {
-  switch (action) {
-    case static_cast<uint8_t>(proto::ConfigAction::SAVE):
-      if (!joint_map_valid(config_)) {
-        host_.nack(f, Error::BAD_VALUE, proto::param::kCalJointMap);
-        return;
-      }
-      if (!config_save(storage_, config_)) {
-        host_.nack(f, Error::STORAGE, 0);
-        return;
-      }
-      calibration_defaults_ = false;
-      dirty_ = false;
-      host_.ack(f);
-      return;
-    case static_cast<uint8_t>(proto::ConfigAction::LOAD): {
-      Config loaded;
-      if (!config_load(storage_, loaded)) {
-        host_.nack(f, Error::STORAGE, 0);
-        return;
-      }
-      config_ = loaded;
-      calibration_defaults_ = false;
-      dirty_ = false;
-      apply_config();
-      host_.ack(f);
-      return;
-    }
-    case static_cast<uint8_t>(proto::ConfigAction::DEFAULTS):
-      config_defaults(config_);
-      dirty_ = true;
-      apply_config();
-      host_.ack(f);
-      return;
-    default:
-      host_.nack(f, Error::BAD_VALUE, action);
-      return;
+Error App::store_gate(uint8_t action, uint16_t& detail) const {
+  if (action == static_cast<uint8_t>(proto::ConfigAction::SAVE) && !joint_map_valid(config_)) {
+    detail = proto::param::kCalJointMap;
+    return Error::BAD_VALUE;
   }
+  return Error::NONE;
 }
 
-void App::send_stats(Port port, uint32_t now_us) {
-  const bool host = port == Port::HOST;
-  const proto::DecodeCounters& c = host ? host_rx_.counters() : twin_rx_.counters();
-  proto::Stats s;
-  // Counted before this STATS frame is queued.
-  fill_link_stats(s, port, now_us, c, rx_lost_[host ? 0 : 1], host ? host_.queue().frames() : twin_tx_.frames(),
-                  host ? host_.queue().dropped() : twin_tx_.dropped());
+void App::loop_stats(proto::Stats& s) const {
   s.loop_hz = timing_.loop_hz;
   s.loop_jitter_us = timing_.jitter_us;
   s.loop_overruns = timing_.overruns;
   s.idle_permille = timing_.idle_permille;
-  s.status = status();
-  host_.send(s);
 }
 
 }  // namespace telehand

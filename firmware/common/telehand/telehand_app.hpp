@@ -7,10 +7,10 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "link/host_link.hpp"
 #include "link/tx_queue.hpp"
 #include "protocol/frame.hpp"
 #include "sampling/slider_filter.hpp"
+#include "services/board_services.hpp"
 #include "storage/storage.hpp"
 #include "telehand/telehand_config.hpp"
 
@@ -34,7 +34,13 @@ struct Timing {
 constexpr uint16_t kQueue = 256;
 using Queue = TxQueue<kQueue>;
 
-class App {
+class App;
+using Services = services::BoardServices<App, Config, Queue, Queue>;
+
+// HELLO, PING, CONFIG_*, STATS_GET and FAULT_CLEAR are the board services'
+// (services/board_services.hpp); the app keeps the sliders, the streams and the twin
+// forwarding.
+class App : public Services {
  public:
   // The transmit queues belong to the board (its UART interrupts drain them).
   App(Storage& storage, Queue& host_tx, Queue& twin_tx);
@@ -50,33 +56,31 @@ class App {
   void on_scan(const Scan& scan);
   // Background work (the pending SLIDERS frame). Returns true if it did something.
   bool poll();
-  // Bytes from the host (UART0) and from the twin link (UART1).
-  void on_host_bytes(const uint8_t* data, size_t n, uint32_t now_us);
-  void on_twin_bytes(const uint8_t* data, size_t n, uint32_t now_us);
 
   // True once after a change the sampler must apply (rate, oversampling, pins).
   bool take_sampler_change();
 
   Queue& host_tx() { return host_.queue(); }
   Queue& twin_tx() { return twin_tx_; }
-  const Config& config() const { return config_; }
   uint16_t status() const;
   void set_timing(const Timing& t) { timing_ = t; }
-  // Bytes the board's UART lost before they reached the decoder, per port.
-  void set_rx_lost(proto::Port port, uint32_t n) { rx_lost_[port == proto::Port::HOST ? 0 : 1] = n; }
   // The last calibrated joint values (joint order), for tests.
   const int16_t* joint_um() const { return joint_um_; }
 
  private:
+  friend Services;
+  // The board services' interface (see there).
+  static proto::BoardKind kind() { return proto::BoardKind::TELEHAND; }
+  const services::Uid& uid() const { return uid_; }
+  uint32_t capabilities() const;
   void apply_config();
+  void loop_stats(proto::Stats& s) const;
+  bool request(const proto::FrameView& f, uint32_t now_us);
+  proto::Error store_gate(uint8_t action, uint16_t& detail) const;
+
   bool same_pins() const;
   void compute_joints();
-  void handle(const proto::FrameView& f, proto::Port port, uint32_t now_us);
-  void handle_config_store(const proto::FrameView& f, uint8_t action);
-  void send_stats(proto::Port port, uint32_t now_us);
 
-  Storage& storage_;
-  Config config_;
   // Everything the per-scan loops touch, one compact record per slider, walked with a
   // pointer: on the AVR a field more than 63 bytes from its pointer costs an address
   // computation on every access, and this is the hot path.
@@ -98,8 +102,6 @@ class App {
   uint16_t sliders_phase_ = 0;
   uint16_t twin_phase_ = 0;
   uint16_t twin_seq_ = 0;
-  bool calibration_defaults_ = false;
-  bool dirty_ = false;
   bool sampler_changed_ = true;
   // What the sampler runs with, so only changes to these re-arm it.
   bool sampler_applied_ = false;
@@ -109,11 +111,6 @@ class App {
   uint8_t applied_pins_[kSliders] = {};
   uint8_t uid_[16] = {};
   Timing timing_ = {};
-  uint32_t rx_lost_[2] = {0, 0};
-  proto::StreamDecoder host_rx_;
-  proto::StreamDecoder twin_rx_;
-  HostLink<Queue> host_;
-  Queue& twin_tx_;
 };
 
 }  // namespace telehand

@@ -255,7 +255,6 @@ bool config_save(Storage& s, const Config& c) {
 
 bool config_load(Storage& s, Config& c) {
   uint8_t buf[kConfigPayload];
-  config_defaults(c);
   if (record_load(s, kConfigAddr, kConfigMagic, kConfigVersion, buf, sizeof buf) != RecordStatus::OK) {
     return false;
   }

@@ -59,8 +59,8 @@ constexpr uint8_t kConfigVersion = 4;
 constexpr size_t kConfigPayload = 4U * kSliders + 3U * kSliders + 2U + 1U + 2U + 1U + 2U + 2U + 2U + 1U + 4U + 2U;
 
 bool config_save(Storage& s, const Config& c);
-// Loads the stored config; on a missing or corrupt record leaves the defaults in `c`
-// and returns false.
+// Loads the stored config; on a missing or corrupt record leaves `c` as it was and
+// returns false.
 bool config_load(Storage& s, Config& c);
 
 // Board id: 16 random bytes made once and kept in their own record.
