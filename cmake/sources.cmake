@@ -29,6 +29,7 @@ set(TILDE_COMMON_TEST_SOURCES
   ${TILDE_ROOT}/firmware/test/test_tx_queue.cpp
   ${TILDE_ROOT}/firmware/test/test_slider_filter.cpp
   ${TILDE_ROOT}/firmware/test/test_telehand.cpp
+  ${TILDE_ROOT}/firmware/test/test_board_services.cpp
   ${TILDE_ROOT}/firmware/test/test_pid.cpp
   ${TILDE_ROOT}/firmware/test/test_controller.cpp
 )

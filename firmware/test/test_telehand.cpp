@@ -1,4 +1,5 @@
 // The TeleHand's behaviour, through its byte interfaces, as the board would see it.
+#include "board_fakes.hpp"
 #include "check.hpp"
 #include "protocol/frame.hpp"
 #include "storage/record.hpp"
@@ -11,76 +12,10 @@ using telehand::Scan;
 
 namespace {
 
-class RamStorage final : public Storage {
- public:
-  static constexpr uint16_t kSize = 512;
-  uint8_t mem[kSize];
-  RamStorage() { erase(); }
-  void erase() {
-    for (uint8_t& b : mem) {
-      b = 0xFF;
-    }
-  }
-  bool read(uint16_t addr, uint8_t* data, size_t n) override {
-    if (addr + n > kSize) {
-      return false;
-    }
-    for (size_t i = 0; i < n; ++i) {
-      data[i] = mem[addr + i];
-    }
-    return true;
-  }
-  bool write(uint16_t addr, const uint8_t* data, size_t n) override {
-    if (addr + n > kSize) {
-      return false;
-    }
-    for (size_t i = 0; i < n; ++i) {
-      mem[addr + i] = data[i];
-    }
-    return true;
-  }
-};
-
-// Frames taken out of a transmit queue, decoded.
-struct Captured {
-  static constexpr size_t kMax = 6;  // enough for every case; RAM is tight on the AVR
-  uint8_t id[kMax];
-  uint8_t payload[kMax][kMaxPayload];
-  size_t len[kMax];
-  size_t n = 0;
-};
-
-template <typename Q>
-void drain(Q& q, Captured& out) {
-  StreamDecoder d;
-  out.n = 0;
-  while (!q.empty()) {
-    const uint8_t* p = nullptr;
-    const size_t n = q.peek(p);
-    size_t off = 0;
-    while (off < n) {
-      FrameView f;
-      bool got = false;
-      off += d.feed(p + off, n - off, f, got);
-      if (got && out.n < Captured::kMax) {
-        out.id[out.n] = f.id;
-        for (size_t i = 0; i < f.len; ++i) {
-          out.payload[out.n][i] = f.payload[i];
-        }
-        out.len[out.n] = f.len;
-        ++out.n;
-      }
-    }
-    q.consume(n);
-  }
-}
-
-template <typename M>
-void send(App& app, const M& m, uint16_t seq = 1) {
-  uint8_t wire[kMaxWireFrame];
-  const size_t n = encode_message(m, seq, wire, sizeof wire);
-  app.on_host_bytes(wire, n, 1000);
-}
+using board_fakes::Captured;
+using board_fakes::drain;
+using board_fakes::RamStorage;
+using board_fakes::send;
 
 Scan make_scan(uint16_t base) {
   Scan s;
