@@ -28,7 +28,9 @@ else()
   # The chip models and the SIL tests link tilde_common (defined in firmware/test/native;
   # CMake resolves target names when it generates, so the order of the two is free).
   add_subdirectory(firmware/sim/models)
-  # The virtual DeltaHand: host C++ only, so outside the simavr check in firmware/sim.
+  # What both virtual boards share (C), and the virtual DeltaHand: host code only, so
+  # outside the simavr check in firmware/sim.
+  add_subdirectory(firmware/sim/common)
   add_subdirectory(firmware/sim/deltahand)
   add_subdirectory(firmware/test/native)
   # The Feather board layer on fakes of the SAMD core (needs tilde_sim_models).

@@ -19,19 +19,7 @@ namespace {
 
 constexpr uint64_t kMaxRunUs = 1000000000000ULL;  // 11.6 days per run
 
-bool parse_u64(const std::string& s, uint64_t max, uint64_t& out) {
-  if (s.empty() || s[0] == '-' || s[0] == '+') {
-    return false;
-  }
-  char* end = nullptr;
-  errno = 0;
-  const unsigned long long v = strtoull(s.c_str(), &end, 0);
-  if (errno != 0 || end == s.c_str() || *end != '\0' || v > max) {
-    return false;
-  }
-  out = static_cast<uint64_t>(v);
-  return true;
-}
+bool parse_u64(const std::string& s, uint64_t max, uint64_t& out) { return sim_parse_u64(s.c_str(), max, &out) == 0; }
 
 bool parse_double(const std::string& s, double lo, double hi, double& out) {
   if (s.empty()) {
@@ -123,7 +111,7 @@ std::string Harness::stats_line() const {
            host_->drops_overflow(), twin_->drops_overflow(), n.targets, ck.commands(), ck.violations(),
            ck.first().c_str(), n.passes, n.idle_passes, resets_, b.storage().writes(), b.storage().save_errors(),
            wall, wall > 0.0 ? sim_s / wall : 0.0,
-           busy_s_ > 0.0 ? static_cast<double>(busy_ns_) * 1e-9 / busy_s_ : 0.0, rt_lag_events_, rt_lag_s_,
+           busy_s_ > 0.0 ? static_cast<double>(busy_ns_) * 1e-9 / busy_s_ : 0.0, pace_.lag_events, pace_.lag_s,
            mode_name(o_.mode), app_mode_name(app.controller().mode()),
            static_cast<unsigned>(app.controller().fault_flags()), static_cast<unsigned>(app.controller().disabled()),
            static_cast<unsigned>(app.status()), static_cast<unsigned>(b.motors().boards_down()));

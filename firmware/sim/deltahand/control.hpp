@@ -1,17 +1,16 @@
-// The control channel: lines of text, one reply line per command. TCP on 127.0.0.1
-// (up to 8 clients at once) or stdin (replies on stdout). A command may defer its
-// reply (run): until resume(), no further line is handled, from any client, so
-// commands sent meanwhile wait. Lines longer than 16 KiB are rejected whole.
+// The control channel: the C++ face of firmware/sim/common/sim_ctrl.h, which
+// telehand_sim uses too. Lines of text, one reply line per command; TCP on 127.0.0.1
+// (up to 8 clients) or stdin (replies on stdout). A command may defer its reply (run):
+// until resume(), no further line is handled, from any client.
 #pragma once
 
 #include <stddef.h>
 #include <sys/select.h>
 
 #include <functional>
-#include <memory>
 #include <string>
-#include <vector>
 
+#include "common/sim_ctrl.h"
 #include "ports.hpp"
 
 namespace tilde {
@@ -19,19 +18,11 @@ namespace sim {
 
 class ControlChannel {
  public:
-  struct Client {
-    int fd = -1;
-    int out_fd = -1;
-    std::string buf;
-    bool discard = false;
-  };
+  using Client = sim_ctrl_client_t;
   // Handles one line (not empty); returns true if the reply is deferred.
   using Handler = std::function<bool(Client& c, const std::string& line)>;
 
-  static constexpr size_t kMaxClients = 8;
-  static constexpr size_t kLineMax = 16384;
-
-  ControlChannel(PortSpec spec, int stdout_fd, Handler handler);
+  ControlChannel(const PortSpec& spec, int stdout_fd, Handler handler);
   ~ControlChannel();
   ControlChannel(const ControlChannel&) = delete;
   ControlChannel& operator=(const ControlChannel&) = delete;
@@ -39,30 +30,22 @@ class ControlChannel {
   void open();  // throws std::runtime_error
   std::string name() const;
 
-  void add_fds(fd_set& rd, int& maxfd);
-  void service(const fd_set& rd);
-  void reply(Client* c, const std::string& line);
+  void add_fds(fd_set& rd, int& maxfd) { sim_ctrl_add_fds(&c_, &rd, &maxfd); }
+  void service(const fd_set& rd) { sim_ctrl_service(&c_, &rd); }
+  void reply(Client* c, const std::string& line) { sim_ctrl_reply(&c_, c, "%s", line.c_str()); }
   // A deferred reply was sent (or its client left): handle the lines that waited.
-  void resume();
-  bool paused() const { return paused_; }
+  void resume() { sim_ctrl_resume(&c_); }
+  bool paused() const { return c_.paused != 0; }
   // The client whose reply is deferred, null if none or it left.
-  Client* waiting() const { return waiting_; }
+  Client* waiting() const { return c_.waiting; }
   // stdin mode: stdin reached its end.
-  bool eof() const { return eof_; }
+  bool eof() const { return c_.eof != 0; }
 
  private:
-  void process(Client& c);
-  void read_client(size_t i);
-  void accept_client();
+  static int on_line(void* ctx, sim_ctrl_client_t* c, char* line);
 
-  PortSpec spec_;
-  int stdout_fd_;
   Handler handler_;
-  int listen_fd_ = -1;
-  std::vector<std::unique_ptr<Client>> clients_;
-  bool paused_ = false;
-  Client* waiting_ = nullptr;
-  bool eof_ = false;
+  sim_ctrl_t c_;
 };
 
 }  // namespace sim

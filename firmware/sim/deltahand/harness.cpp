@@ -1,10 +1,8 @@
 #include "harness.hpp"
 
 #include <errno.h>
-#include <signal.h>
 #include <stdio.h>
 #include <string.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -14,10 +12,6 @@ namespace tilde {
 namespace sim {
 
 namespace {
-
-volatile sig_atomic_t g_signal = 0;
-
-void on_signal(int sig) { g_signal = sig; }
 
 constexpr uint64_t kSliceNs = 250000;      // longest slice between IO checks
 constexpr uint64_t kFastSliceNs = 1000000;  // fast mode: IO checks cost more than they matter
@@ -49,21 +43,6 @@ const char* mode_name(TimeMode m) {
     case TimeMode::LOCKSTEP: return "lockstep";
   }
   return "?";
-}
-
-void install_signal_handlers() {
-  sigset_t block;
-  sigemptyset(&block);
-  sigaddset(&block, SIGINT);
-  sigaddset(&block, SIGTERM);
-  sigprocmask(SIG_BLOCK, &block, nullptr);  // delivered only inside pselect()
-  struct sigaction sa;
-  memset(&sa, 0, sizeof sa);
-  sa.sa_handler = on_signal;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
-  signal(SIGPIPE, SIG_IGN);
 }
 
 Harness::Harness(const HarnessOptions& options, int out_fd) : o_(options), out_fd_(out_fd) {}
@@ -124,7 +103,7 @@ int Harness::run() {
           static_cast<unsigned long long>(board_->counters().control_steps),
           static_cast<unsigned long long>(ck.commands()), static_cast<unsigned long long>(ck.violations()),
           ck.violations() > 0U ? (" (first: " + ck.first() + ")").c_str() : "",
-          g_signal != 0 ? ", stopped by a signal" : "");
+          sim_signal != 0 ? ", stopped by a signal" : "");
   if (rc == kExitOk && o_.fail_on_violation && ck.violations() > 0U) {
     rc = kExitViolation;
   }
@@ -168,23 +147,10 @@ void Harness::io_poll(double timeout_s) {
   host_->add_fds(rd, wr, maxfd, timeout_s);
   twin_->add_fds(rd, wr, maxfd, timeout_s);
   control_->add_fds(rd, maxfd);
-  const double wall = wall_now();
   if (trace_.enabled()) {
-    const double left = trace_next_flush_ - wall;
-    if (timeout_s < 0.0 || left < timeout_s) {
-      timeout_s = left > 0.0 ? left : 0.0;
-    }
+    sim_timeout_min(&timeout_s, trace_next_flush_ - wall_now());
   }
-  struct timespec ts;
-  struct timespec* tsp = nullptr;
-  if (timeout_s >= 0.0) {
-    ts.tv_sec = static_cast<time_t>(timeout_s);
-    ts.tv_nsec = static_cast<long>((timeout_s - static_cast<double>(ts.tv_sec)) * 1e9);
-    tsp = &ts;
-  }
-  sigset_t unblocked;
-  sigemptyset(&unblocked);
-  const int n = pselect(maxfd + 1, &rd, &wr, nullptr, tsp, &unblocked);
+  const int n = sim_wait(maxfd, &rd, &wr, timeout_s);
   if (trace_.enabled() && wall_now() >= trace_next_flush_) {
     trace_.flush();
     trace_next_flush_ = wall_now() + kTraceFlushS;
@@ -216,10 +182,14 @@ void Harness::finish_run_if_due() {
 }
 
 int Harness::loop() {
-  rt_wall0_ = wall_now();
-  rt_sim0_ = board_->now_ns();
+  pace_.ticks_per_s = 1e9;
+  pace_.slice_min = kSliceRtNs;
+  pace_.slice_max = kSliceNs;
+  pace_.max_lag = kRtMaxLagNs;
+  pace_.verbose = o_.verbose ? 1 : 0;
+  sim_pace_start(&pace_, board_->now_ns());
   for (;;) {
-    if (g_signal != 0 || quit_) {
+    if (sim_signal != 0 || quit_) {
       return kExitOk;
     }
     const uint64_t now = board_->now_ns();
@@ -245,25 +215,7 @@ int Harness::loop() {
         wait_s = -1.0;
       }
     } else {
-      const double wall = wall_now();
-      uint64_t target = rt_sim0_ + static_cast<uint64_t>((wall - rt_wall0_) * 1e9);
-      if (target > now + kRtMaxLagNs) {  // cannot keep up: give the lost time up
-        ++rt_lag_events_;
-        rt_lag_s_ += static_cast<double>(target - now) * 1e-9;
-        if (o_.verbose) {
-          fprintf(stderr, "deltahand_sim: realtime: %.1f ms behind the wall clock at %.6f simulated s; given up\n",
-                  static_cast<double>(target - now) * 1e-6, static_cast<double>(now) * 1e-9);
-        }
-        rt_wall0_ = wall;
-        rt_sim0_ = now;
-        target = now;
-      }
-      // Run only once a whole slice is due (tiny slices are all overhead; telehand_sim.c).
-      if (target >= now + kSliceRtNs) {
-        stop = target < now + kSliceNs ? target : now + kSliceNs;
-      } else {
-        wait_s = static_cast<double>(now + kSliceRtNs - target) * 1e-9;
-      }
+      stop = sim_pace_next(&pace_, now, &wait_s);
     }
     if (stop > now) {
       if (run_pending_ && run_target_ns_ < stop) {
@@ -275,7 +227,7 @@ int Harness::loop() {
     }
 
     io_poll(stop > now ? 0.0 : wait_s);
-    if (g_signal != 0 || quit_) {
+    if (sim_signal != 0 || quit_) {
       return kExitOk;
     }
     if (stop <= now || (o_.mode == TimeMode::LOCKSTEP && !run_pending_)) {

@@ -2,7 +2,8 @@
 // the trace, and simulated time paced per mode (firmware/sim/README.md):
 //   realtime  simulated time follows the wall clock, in slices of at most 250 us,
 //             sleeping when ahead; more than 20 ms behind, the time is given up
-//             (rt_lag_events / rt_lag_s) rather than caught up in a burst;
+//             (rt_lag_events / rt_lag_s) rather than caught up in a burst
+//             (common/sim_pace.h, as in telehand_sim);
 //   fast      flat out, in 250 us slices;
 //   lockstep  time moves only on `run <us>`; runs add up exactly (see time_ns()).
 #pragma once
@@ -14,6 +15,7 @@
 #include <vector>
 
 #include "board.hpp"
+#include "common/sim_pace.h"
 #include "control.hpp"
 #include "ports.hpp"
 #include "trace.hpp"
@@ -27,9 +29,9 @@ const char* mode_name(TimeMode m);
 
 struct HarnessOptions {
   BoardOptions board;
-  PortSpec host{PortKind::PTY, 0, ""};
-  PortSpec twin{PortKind::PTY, 0, ""};
-  PortSpec control{PortKind::TCP, 0, ""};
+  PortSpec host = port_spec(SIM_PORT_PTY);
+  PortSpec twin = port_spec(SIM_PORT_PTY);
+  PortSpec control = port_spec(SIM_PORT_TCP);
   TimeMode mode = TimeMode::REALTIME;
   std::string trace_path;
   uint64_t limit_ns = 0;  // --seconds; 0 = none
@@ -40,7 +42,7 @@ struct HarnessOptions {
 
 // Exit statuses.
 constexpr int kExitOk = 0;
-constexpr int kExitSetup = 1;
+constexpr int kExitSetup = SIM_EXIT_SETUP;
 constexpr int kExitViolation = 2;
 
 class Harness {
@@ -82,18 +84,12 @@ class Harness {
   uint64_t lock_ns_ = 0;
 
   double wall_start_ = 0.0;
-  double rt_wall0_ = 0.0;
-  uint64_t rt_sim0_ = 0;
+  sim_pace_t pace_{};  // realtime
   double busy_s_ = 0.0;
   uint64_t busy_ns_ = 0;
-  uint64_t rt_lag_events_ = 0;
-  double rt_lag_s_ = 0.0;
   double trace_next_flush_ = 0.0;
   uint64_t resets_ = 0;
 };
-
-// SIGINT/SIGTERM: blocked except while waiting for IO, then the loop ends (status 0).
-void install_signal_handlers();
 
 }  // namespace sim
 }  // namespace tilde

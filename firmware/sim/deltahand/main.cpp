@@ -35,10 +35,7 @@ const char kUsage[] =
     "       board:  [--step-cpu-us US] [--loop-cpu-us US] [--byte-cpu-us US] [--idle-us US] [--i2c-gap-us US]\n"
     "TCP ports bind 127.0.0.1; port 0 picks a free one. See firmware/sim/README.md.\n";
 
-[[noreturn]] void die(const std::string& msg) {
-  fprintf(stderr, "deltahand_sim: %s\n", msg.c_str());
-  exit(kExitSetup);
-}
+[[noreturn]] void die(const std::string& msg) { sim_die("%s", msg.c_str()); }
 
 double number(const char* opt, const char* s, double lo, double hi) {
   char* end = nullptr;
@@ -152,6 +149,7 @@ HarnessOptions parse_args(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  sim_set_program("deltahand_sim");
   const HarnessOptions o = parse_args(argc, argv);
   // Only the banner and stdin-mode replies go to the real stdout.
   const int out_fd = dup(STDOUT_FILENO);
@@ -159,7 +157,7 @@ int main(int argc, char** argv) {
     perror("deltahand_sim: dup");
     return kExitSetup;
   }
-  tilde::sim::install_signal_handlers();
+  sim_install_signals();
   try {
     tilde::sim::Harness h(o, out_fd);
     return h.run();

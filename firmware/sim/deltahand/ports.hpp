@@ -1,53 +1,40 @@
-// The virtual DeltaHand's serial ports on the host side, as in telehand_sim:
-//   pty       a pseudo-terminal in raw mode; it stays for the harness's whole life.
-//             When the host closes it, reads give EIO and the port waits (checking
-//             every 10 ms, and before every slice) for the next open.
-//   tcp:PORT  a TCP socket on 127.0.0.1 (0: a free port), one client at a time; a new
-//             connection replaces the old one.
-//   dev:PATH  an existing tty (the virtual TeleHand's UART1 pty, a USB-serial adapter),
-//             opened in raw mode; always counted as connected.
-// While nobody is connected, board output is discarded (counted as nopeer), and what
-// was buffered for a peer that left is dropped too. Output waits in a 1 MiB buffer for
-// a slow reader (beyond: dropped and counted); input is read while less than 64 KiB
-// wait to be taken.
+// The virtual DeltaHand's serial ports on the host side: the C++ face of
+// firmware/sim/common/sim_port.h, which telehand_sim uses too (pty, tcp:PORT,
+// dev:PATH; output buffered 1 MiB, discarded while nobody is connected; input read
+// while less than 64 KiB wait to be taken).
 #pragma once
 
 #include <stddef.h>
 #include <stdint.h>
 #include <sys/select.h>
 
-#include <deque>
 #include <string>
 #include <vector>
+
+#include "common/sim_port.h"
+#include "common/sim_util.h"
 
 namespace tilde {
 namespace sim {
 
-enum class PortKind { PTY, TCP, DEV, STDIN };
+using PortSpec = sim_port_spec_t;
 
-struct PortSpec {
-  PortKind kind = PortKind::PTY;
-  uint16_t tcp_port = 0;
-  std::string path;
-};
+inline PortSpec port_spec(sim_port_kind_t kind) {
+  PortSpec s{};
+  s.kind = kind;
+  return s;
+}
 
 // "pty", "tcp:PORT", "dev:PATH", "stdin", each where allowed. False on anything else.
-bool parse_port_spec(const std::string& s, bool allow_pty, bool allow_dev, bool allow_stdin, PortSpec& out);
+inline bool parse_port_spec(const std::string& s, bool allow_pty, bool allow_dev, bool allow_stdin, PortSpec& out) {
+  return sim_parse_port_spec(s.c_str(), allow_pty, allow_dev, allow_stdin, &out) == 0;
+}
 
-// Shared helpers (also used by the control channel).
-int set_nonblock(int fd);
-// Raw 8N1, no echo, no line discipline. False (errno set) on failure.
-bool set_raw_mode(int fd);
-// Listening socket on 127.0.0.1:port (0: any free one); *bound gets the port. -1 on error.
-int tcp_listen(uint16_t port, uint16_t* bound);
-double wall_now();
+inline double wall_now() { return sim_wall_now(); }
 
 class SerialPort {
  public:
-  static constexpr size_t kOutCap = 1U << 20U;
-  static constexpr size_t kInCap = 1U << 16U;
-
-  SerialPort(std::string label, PortSpec spec, bool verbose);
+  SerialPort(std::string label, const PortSpec& spec, bool verbose);
   ~SerialPort();
   SerialPort(const SerialPort&) = delete;
   SerialPort& operator=(const SerialPort&) = delete;
@@ -58,45 +45,31 @@ class SerialPort {
   std::string name() const;
 
   // Adds what to wait for; lowers *timeout_s (negative: none yet) for peer probes.
-  void add_fds(fd_set& rd, fd_set& wr, int& maxfd, double& timeout_s);
+  void add_fds(fd_set& rd, fd_set& wr, int& maxfd, double& timeout_s) {
+    sim_port_add_fds(&p_, &rd, &wr, &maxfd, &timeout_s);
+  }
   // Serves what select() found: accepts, reads, writes.
-  void service(const fd_set& rd, const fd_set& wr);
+  void service(const fd_set& rd, const fd_set& wr) { sim_port_service(&p_, &rd, &wr); }
   // A pty: checks now whether someone has opened it (before a slice, so no output is
   // lost to a port opened just now).
-  void probe_peer(bool force);
+  void probe_peer(bool force) { sim_port_probe(&p_, force ? 1 : 0); }
 
   // Bytes the host sent, up to max; removed from the port.
   size_t take_input(std::vector<uint8_t>& dst, size_t max);
-  size_t input_pending() const { return in_.size(); }
+  size_t input_pending() const { return p_.in.len; }
   // Board output for the host: buffered, written as the peer takes it.
-  void send(const uint8_t* data, size_t n);
-  void flush_output();
+  void send(const uint8_t* data, size_t n) { sim_port_send(&p_, data, n); }
+  void flush_output() { sim_port_flush(&p_); }
 
-  bool peer() const { return peer_; }
-  uint64_t drops_nopeer() const { return drops_nopeer_; }
-  uint64_t drops_overflow() const { return drops_overflow_; }
-  uint64_t connects() const { return connects_; }
-  size_t output_queued() const { return out_.size(); }
+  bool peer() const { return p_.peer != 0; }
+  uint64_t drops_nopeer() const { return p_.drops_nopeer; }
+  uint64_t drops_overflow() const { return p_.drops_overflow; }
+  uint64_t connects() const { return p_.connects; }
+  size_t output_queued() const { return p_.out.len; }
 
  private:
-  void lost_peer();
-  void accept_client();
-  void read_input();
-
   std::string label_;
-  PortSpec spec_;
-  bool verbose_;
-  int fd_ = -1;
-  int listen_fd_ = -1;
-  std::string pty_name_;
-  bool peer_ = false;
-  double next_probe_ = 0.0;
-  bool want_write_ = false;
-  std::deque<uint8_t> out_;
-  std::vector<uint8_t> in_;
-  uint64_t drops_nopeer_ = 0;
-  uint64_t drops_overflow_ = 0;
-  uint64_t connects_ = 0;
+  sim_port_t p_;
 };
 
 }  // namespace sim
