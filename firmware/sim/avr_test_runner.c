@@ -12,7 +12,6 @@
  * passed first. simavr's own log lines go to stderr, prefixed "simavr: ".
  */
 #include <errno.h>
-#include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -24,6 +23,8 @@
 #include <sim_elf.h>
 #include <sim_io.h>
 #include <sim_irq.h>
+
+#include "common/simavr_log.h"
 
 #define RUNNER_MCU "atmega2560"
 #define RUNNER_FREQ 16000000u
@@ -55,16 +56,6 @@ static void on_uart_byte(struct avr_irq_t* irq, uint32_t value, void* param) {
   } else if (cap->len + 1 < sizeof cap->line) {
     cap->line[cap->len++] = c;
   }
-}
-
-static void sim_logger(avr_t* avr, const int level, const char* format, va_list ap) {
-  /* Before a core exists (ELF loading), show errors only. */
-  const int max_level = avr != NULL ? avr->log : LOG_ERROR;
-  if (level > max_level) {
-    return;
-  }
-  fputs("simavr: ", stderr);
-  vfprintf(stderr, format, ap);
 }
 
 /* True when the core sits on "rjmp .-2" with interrupts off: nothing can ever
@@ -114,7 +105,7 @@ int main(int argc, char** argv) {
     return RUNNER_FAIL;
   }
 
-  avr_global_logger_set(sim_logger);
+  simavr_log_install();
 
   elf_firmware_t fw;
   memset(&fw, 0, sizeof fw);
