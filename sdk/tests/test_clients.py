@@ -15,6 +15,7 @@ from rig_poses import Boards, hand_at, tele_at
 from tilde_sdk.clients.deltahand import DeltaHand, Limits, WrongBoardError
 from tilde_sdk.clients.telehand import Calibration, TeleHand
 from tilde_sdk.errors import NackError
+from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.sim.rig import SLIDER_OF_JOINT, VirtualRig
 
@@ -166,8 +167,15 @@ def test_faults_carry_their_joint_and_reason(boards: Boards) -> None:
     hand.wait_for(m.JointState, lambda s: bool(s.fault_flags & (1 << int(m.FaultCode.WATCHDOG))), timeout=1.0)
     wd = [f for f in hand.faults() if f.code == m.FaultCode.WATCHDOG]
     assert wd and "no valid target arrived" in str(wd[0]) and wd[0].joint is None
+    seen: list[Message] = []
+    unsubscribe = hand.subscribe(m.Fault, lambda rec: seen.append(rec.message))  # before the cause: none missed
     rig.deltahand_sim.pot_open(5)
-    fault = hand.wait_for(m.Fault, lambda f: f.fault == m.FaultCode.ADC_RANGE, timeout=2.0)
+    deadline = time.monotonic() + 2.0
+    while not any(isinstance(f, m.Fault) and f.fault == m.FaultCode.ADC_RANGE for f in seen):
+        assert time.monotonic() < deadline, f"no ADC_RANGE FAULT within 2 s (got {seen})"
+        time.sleep(0.01)
+    unsubscribe()
+    fault = next(f for f in seen if isinstance(f, m.Fault) and f.fault == m.FaultCode.ADC_RANGE)
     assert fault.joint == 5
     hand.wait_for(m.JointState)  # faults() reads the flags from the state after it
     rng = [f for f in hand.faults() if f.code == m.FaultCode.ADC_RANGE]
