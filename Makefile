@@ -49,7 +49,7 @@ check-generated: setup
 	$(PY) -m tools.protogen --check
 
 lint: setup
-	$(PY) -m ruff check sdk tools bench hil policy
+	$(PY) -m ruff check sdk tools bench hil policy examples
 	$(PY) -m mypy
 
 native: setup
