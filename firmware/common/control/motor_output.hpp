@@ -33,6 +33,9 @@ class MotorOutput {
   // answering. While any is, the driver drives nothing and sets it up again; the
   // supervisor reports MOTOR_BOARD_LOST and holds every motor off.
   virtual uint8_t boards_down() const { return 0; }
+  // While held (a control cycle is reading its ADCs), optional traffic such as health
+  // checks waits for the idle time between cycles, so a full cycle is not made longer.
+  virtual void hold_checks(bool held) { (void)held; }
   // MOTOR_BOARD_LOST's detail for a board that went down (see protocol/tilde.yaml).
   virtual int32_t board_fault(uint8_t board) const {
     (void)board;

@@ -124,6 +124,7 @@ bool App::poll(uint32_t now_us) {
   // cut never waits behind reads).
   const bool prestart = !cycle_running_ && prestarted_ && prestart_tx_ < drivers::kAdcChips;
   const bool cutting = !controller_.active();
+  motors_.hold_checks(cycle_running_);  // health checks in the idle time between cycles
   if (motors_.flush_pending() && (cutting || !prestart)) {
     if (motors_.flush_step()) {
       ++transactions_;

@@ -140,6 +140,13 @@ void MotorBank::write(const control::MotorCommand& cmd) {
     }
     s.step_due = s.phase == Phase::SETUP;
   }
+  bool waiting = false;
+  for (const BoardState& s : state_) {
+    waiting = waiting || s.check_due;
+  }
+  if (waiting && check_waited_ < 0xFFU) {
+    ++check_waited_;
+  }
   if (++check_count_ >= kCheckSteps) {
     check_count_ = 0;
     for (uint8_t k = 0; k < kMotorBoards; ++k) {
@@ -227,8 +234,9 @@ bool MotorBank::flush_step() {
   // 3. The health check: a NACK, or MODE1 not as the setup left it, loses the board.
   for (uint8_t b = 0; b < kMotorBoards; ++b) {
     BoardState& s = state_[b];
-    if (s.check_due) {
+    if (s.check_due && check_allowed()) {
       s.check_due = false;
+      check_waited_ = 0;
       const hal::I2cStatus st = boards_[b].read_mode1();
       if (st != hal::I2cStatus::OK) {
         lose(b, st, 0);
@@ -258,7 +266,7 @@ bool MotorBank::flush_step() {
 bool MotorBank::flush_pending() const {
   for (uint8_t b = 0; b < kMotorBoards; ++b) {
     const BoardState& s = state_[b];
-    if ((s.cut && s.phase == Phase::UP) || s.step_due || s.check_due ||
+    if ((s.cut && s.phase == Phase::UP) || s.step_due || (s.check_due && check_allowed()) ||
         (s.phase == Phase::UP && boards_[b].dirty())) {
       return true;
     }

@@ -42,6 +42,9 @@ class MotorBank : public control::MotorOutput {
   // LED registers of a board that is up (boards in turn).
   bool flush_step() override;
   bool flush_pending() const override;
+  // A check waits while held, at most kCheckSteps writes (then it goes anyway: a loop
+  // with no idle time still checks its boards).
+  void hold_checks(bool held) override { held_ = held; }
   uint8_t boards_down() const override;
   // I2C address + 256 * MODE1 read back (0 if none) + 65536 * I2C status (0 if it answered).
   int32_t board_fault(uint8_t board) const override;
@@ -59,6 +62,7 @@ class MotorBank : public control::MotorOutput {
   static constexpr uint8_t kCheckSteps = 4;
 
   bool board_up(uint8_t board) const { return state_[board].phase == Phase::UP; }
+  bool check_allowed() const { return !held_ || check_waited_ >= kCheckSteps; }
   // Times the board was lost (a failed begin() counts), for tests and traces.
   uint16_t losses(uint8_t board) const { return state_[board].losses; }
   // The duty and direction last written for joint j (for tests).
@@ -97,6 +101,8 @@ class MotorBank : public control::MotorOutput {
   uint8_t next_board_ = 0;
   uint8_t next_check_ = 0;
   uint8_t check_count_ = 0;
+  uint8_t check_waited_ = 0;  // writes a due check has waited
+  bool held_ = false;
   bool was_cut_ = true;
 };
 
