@@ -1,6 +1,6 @@
 """A DeltaHand client written from docs/protocol.md alone: no tilde_sdk import, only pyserial.
 
-    python examples/minimal_client.py PORT --schema-hash 0x6CE6CF0B --target-mm 12
+    python examples/minimal_client.py PORT --schema-hash 0xDFE5548F --target-mm 12
 
 HELLO -> INFO, POSITION mode (NACK BUSY retried), targets at 50 Hz, a JOINT_STATE as JSON (docs/client.md).
 """
@@ -83,18 +83,19 @@ class Client:
                 out.append((body[1], struct.unpack("<H", body[2:4])[0], body[4:-2]))
         return out
 
-    def wait(self, want: set[int], timeout: float = 1.0) -> tuple[int, int, bytes]:
+    def wait(self, want: set[int], head: bytes = b"", timeout: float = 1.0) -> tuple[int, bytes]:
+        """(id, payload) of the next frame of an id in `want` whose payload begins with `head`."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            for f in self.frames():
-                if f[0] in want:
-                    return f
+            for msg_id, _, p in self.frames():
+                if msg_id in want and p.startswith(head):
+                    return msg_id, p
         raise TimeoutError(f"none of {sorted(want)} within {timeout} s")
 
     def hello(self, schema_hash: int) -> dict[str, int]:
-        self.send(HELLO, struct.pack("<BI", VERSION, schema_hash))
-        p = self.wait({INFO})[2]
-        kind, major, minor, patch, version, board_hash = struct.unpack("<BBBBBI", p[:9])
+        seq = self.send(HELLO, struct.pack("<BI", VERSION, schema_hash))
+        p = self.wait({INFO}, struct.pack("<H", seq))[1]  # a reply begins with its request's seq
+        kind, major, minor, patch, version, board_hash = struct.unpack("<BBBBBI", p[2:11])
         return {"board_kind": kind, "fw": major * 10000 + minor * 100 + patch, "protocol": version,
                 "schema_hash": board_hash}  # fmt: skip
 
@@ -102,11 +103,7 @@ class Client:
         deadline = time.monotonic() + timeout
         while True:
             seq = self.send(SET_MODE, bytes([POSITION]))
-            while True:  # ACK/NACK name the request by id and seq
-                msg_id, _, p = self.wait({ACK, NACK})
-                req_id, req_seq = struct.unpack("<BH", p[:3])
-                if (req_id, req_seq) == (SET_MODE, seq):
-                    break
+            msg_id, p = self.wait({ACK, NACK}, struct.pack("<BH", SET_MODE, seq))  # ACK/NACK: id and seq
             if msg_id == ACK:
                 return
             if p[3] != BUSY or time.monotonic() > deadline:  # BUSY: no reading yet, try again
@@ -119,7 +116,7 @@ class Client:
     def joint_state(self) -> dict[str, object]:
         self.port.reset_input_buffer()  # the stream never stops: drop what piled up, take the next one
         self.buf.clear()
-        p = self.wait({JOINT_STATE})[2]
+        p = self.wait({JOINT_STATE})[1]
         v = struct.unpack("<I12h12h12hBH", p)
         return {"mcu_time_us": v[0], "position_um": list(v[1:13]), "target_um": list(v[13:25]),
                 "effort": list(v[25:37]), "mode": v[37], "fault_flags": v[38]}  # fmt: skip

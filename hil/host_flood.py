@@ -242,11 +242,11 @@ class HostClient:
         return self.pongs[token]
 
     def host_stats(self, timeout_s: float = 5.0) -> tuple[m.Stats, bytes]:
-        """The board's STATS for its host port, and the STATS_GET frame sent for it."""
-        n = len(self.stats)
+        """The board's STATS for its host port (the one naming the STATS_GET), and that frame."""
         sent = self.send(m.StatsGet(port=int(m.Port.HOST)))
-        self.wait("STATS", lambda: len(self.stats) > n, timeout_s)
-        return self.stats[n], sent
+        seq = self.seq
+        self.wait("STATS", lambda: any(s.request_seq == seq for s in self.stats), timeout_s)
+        return next(s for s in self.stats if s.request_seq == seq), sent
 
     def close(self) -> None:
         self._stop = True
@@ -260,9 +260,9 @@ def enter_position(client: HostClient, advance: Callable[[], None], timeout_s: f
     deadline = time.monotonic() + timeout_s
     client.send(m.FaultClear(mask=0xFFFF))
     while True:
-        n = len(client.acks)
         client.send(m.SetMode(mode=int(m.Mode.POSITION)))
-        while not (got := [a for a in client.acks[n:] if a.msg_id == m.SetMode.ID]):
+        seq = client.seq
+        while not (got := [a for a in client.acks if (a.request_id, a.request_seq) == (m.SetMode.ID, seq)]):
             assert time.monotonic() < deadline, "no reply to SET_MODE"
             advance()
         if isinstance(got[0], m.Ack):

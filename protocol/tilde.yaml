@@ -23,7 +23,7 @@ frame:
   header:
     - {name: version, type: u8, doc: "protocol_version of the sender"}
     - {name: msg_id, type: u8, doc: "message id, see the tables below"}
-    - {name: seq, type: u16, doc: "per-sender, per-port sequence number; wraps at 65536"}
+    - {name: seq, type: u16, doc: "per-sender, per-port sequence number; wraps at 65536; a reply carries its request's in request_seq"}
   trailer:
     - {name: crc, type: u16, doc: "CRC-16/CCITT-FALSE over header and payload"}
 
@@ -130,8 +130,12 @@ messages:
   - name: INFO
     id: 0x02
     dir: [d2h]
-    doc: Who the board is. Sent in answer to HELLO.
+    doc: >
+      Who the board is. Sent in answer to HELLO. request_seq to schema_hash keep their
+      place in later schemas: a host reads the hash whatever the length of a board's INFO,
+      and refuses another schema by name.
     fields:
+      - {name: request_seq, type: u16, doc: "seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)"}
       - {name: board_kind, type: u8, enum: BoardKind}
       - {name: fw_major, type: u8}
       - {name: fw_minor, type: u8}
@@ -156,6 +160,7 @@ messages:
     dir: [d2h]
     doc: Answer to PING, with the MCU clock at receipt and at send.
     fields:
+      - {name: request_seq, type: u16, doc: "seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)"}
       - {name: token, type: u32}
       - {name: host_time_us, type: u64, unit: us}
       - {name: mcu_rx_us, type: u32, unit: us, doc: "MCU clock when PING was decoded"}
@@ -221,6 +226,7 @@ messages:
     dir: [d2h]
     doc: One parameter's value.
     fields:
+      - {name: request_seq, type: u16, doc: "seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)"}
       - {name: param, type: u16}
       - {name: index, type: u8}
       - {name: value, type: i32}
@@ -237,16 +243,16 @@ messages:
     dir: [d2h]
     doc: A request succeeded.
     fields:
-      - {name: msg_id, type: u8, doc: "id of the request"}
-      - {name: seq, type: u16, doc: "seq of the request"}
+      - {name: request_id, type: u8, doc: "id of the request"}
+      - {name: request_seq, type: u16, doc: "seq of the request"}
 
   - name: NACK
     id: 0x31
     dir: [d2h]
     doc: A request failed, with a precise reason.
     fields:
-      - {name: msg_id, type: u8}
-      - {name: seq, type: u16}
+      - {name: request_id, type: u8, doc: "id of the request"}
+      - {name: request_seq, type: u16, doc: "seq of the request"}
       - {name: error, type: u8, enum: Error}
       - {name: detail, type: u16, doc: "the parameter id, field index or limit involved, else 0"}
 
@@ -262,6 +268,7 @@ messages:
     dir: [d2h]
     doc: Link counters of one port, and loop timing.
     fields:
+      - {name: request_seq, type: u16, doc: "seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)"}
       - {name: port, type: u8, enum: Port}
       - {name: uptime_us, type: u32, unit: us}
       - {name: rx_bytes, type: u32, unit: bytes}

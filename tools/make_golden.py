@@ -39,6 +39,12 @@ COBS_CASES: list[tuple[str, bytes]] = [
 ]
 
 
+# Fields added after the first vectors draw from their own generator, so the frames of
+# the messages that kept their layout keep their bytes.
+_ADDED = {(name, "request_seq") for name in ("INFO", "PONG", "CONFIG_VALUE", "STATS")}
+_added_rng = random.Random(26)
+
+
 def _values(cls: type[Message], rng: random.Random, mode: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in cls.FIELDS:
@@ -50,7 +56,8 @@ def _values(cls: type[Message], rng: random.Random, mode: str) -> dict[str, Any]
         elif mode == "zero":
             vals = [0] * f.count
         else:
-            vals = [rng.randint(lo, hi) for _ in range(f.count)]
+            gen = _added_rng if (cls.NAME, f.name) in _ADDED else rng
+            vals = [gen.randint(lo, hi) for _ in range(f.count)]
         out[f.name] = vals if f.count > 1 else vals[0]
     return out
 

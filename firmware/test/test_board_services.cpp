@@ -154,22 +154,31 @@ bool reply(size_t i, M& m) {
   return i < g_cap.n && g_cap.id[i] == M::kId && unpack(g_cap.payload[i], g_cap.len[i], m);
 }
 
-// The one reply to `m`, as a NACK: its error and detail.
+// Sends `m` with a seq of its own, unlike the board's counter; returns the seq.
+uint16_t g_seq = 0x5A00;
+template <typename B, typename M>
+uint16_t request(B& b, const M& m) {
+  g_seq = static_cast<uint16_t>(g_seq + 0x101U);
+  send(b, m, g_seq);
+  return g_seq;
+}
+
+// The one reply to `m`, as a NACK naming it: its error and detail.
 template <typename B, typename M>
 bool nacked(B& b, const M& m, Error e, uint16_t detail) {
-  send(b, m);
+  const uint16_t seq = request(b, m);
   drain(g_host_q, g_cap);
   Nack n{};
-  return g_cap.n == 1U && reply(0, n) && n.msg_id == M::kId && n.error == static_cast<uint8_t>(e) &&
-         n.detail == detail;
+  return g_cap.n == 1U && reply(0, n) && n.request_id == M::kId && n.request_seq == seq &&
+         n.error == static_cast<uint8_t>(e) && n.detail == detail;
 }
 
 template <typename B, typename M>
 bool acked(B& b, const M& m) {
-  send(b, m);
+  const uint16_t seq = request(b, m);
   drain(g_host_q, g_cap);
   Ack a{};
-  return g_cap.n == 1U && reply(0, a) && a.msg_id == M::kId;
+  return g_cap.n == 1U && reply(0, a) && a.request_id == M::kId && a.request_seq == seq;
 }
 
 ConfigSet set(uint16_t param, int32_t value, uint8_t index = 0) {
@@ -191,10 +200,11 @@ ConfigStore store(ConfigAction a) {
 TEST_CASE("board services: INFO from the app's kind, uid, capabilities and status") {
   g_storage.erase();
   g_board.begin();
-  send(g_board, Hello{kProtocolVersion, kSchemaHash});
+  const uint16_t hello_seq = request(g_board, Hello{kProtocolVersion, kSchemaHash});
   drain(g_host_q, g_cap);
   Info info{};
   REQUIRE(reply(0, info));
+  CHECK_EQ(info.request_seq, hello_seq);
   CHECK_EQ(info.board_kind, static_cast<uint8_t>(BoardKind::DELTAHAND));
   CHECK_EQ(info.board_uid[15], 16U);
   CHECK_EQ(info.capabilities, 0x55U);
@@ -202,10 +212,11 @@ TEST_CASE("board services: INFO from the app's kind, uid, capabilities and statu
   CHECK_EQ(info.schema_hash, kSchemaHash);
   Ping p{};
   p.token = 9;
-  send(g_board, p);
+  const uint16_t ping_seq = request(g_board, p);
   drain(g_host_q, g_cap);
   Pong pong{};
   REQUIRE(reply(0, pong));
+  CHECK_EQ(pong.request_seq, ping_seq);
   CHECK_EQ(pong.token, 9U);
   CHECK_EQ(pong.mcu_rx_us, 1000U);
 }
@@ -224,18 +235,27 @@ TEST_CASE("board services: CONFIG_SET checks the gate, then the value, then the 
   CHECK_EQ(g_board.config().value[fake::kEffect], 42);
   CHECK_EQ(g_board.applied, 1);
   CHECK_NE(g_board.status() & status::kConfigDirty, 0U);
-  send(g_board, set(fake::kFree, 12));
+  const uint16_t set_seq = request(g_board, set(fake::kFree, 12));
   drain(g_host_q, g_cap);
   ConfigValue v{};
   REQUIRE(reply(0, v));
+  CHECK_EQ(v.request_seq, set_seq);
   CHECK_EQ(v.param, fake::kFree);
   CHECK_EQ(v.value, 12);
+  // Two CONFIG_GETs in before either is answered: each reply names its own.
   ConfigGet g{};
   g.param = fake::kFree;
-  send(g_board, g);
+  const uint16_t free_seq = request(g_board, g);
+  g.param = fake::kEffect;
+  const uint16_t effect_seq = request(g_board, g);
   drain(g_host_q, g_cap);
   REQUIRE(reply(0, v));
+  CHECK_EQ(v.request_seq, free_seq);
   CHECK_EQ(v.value, 12);
+  REQUIRE(reply(1, v));
+  CHECK_EQ(v.request_seq, effect_seq);
+  CHECK_EQ(v.value, 42);
+  g.param = fake::kFree;
   g.index = 1;
   CHECK(nacked(g_board, g, Error::BAD_INDEX, fake::kFree));
 }
@@ -295,10 +315,11 @@ TEST_CASE("board services: STATS_GET carries the port's link counters, the loop 
   g.port = 2;
   CHECK(nacked(g_board, g, Error::BAD_VALUE, 2));
   g.port = static_cast<uint8_t>(Port::TWIN);
-  send(g_board, g);
+  const uint16_t stats_seq = request(g_board, g);
   drain(g_host_q, g_cap);
   Stats s{};
   REQUIRE(reply(0, s));
+  CHECK_EQ(s.request_seq, stats_seq);
   CHECK_EQ(s.port, static_cast<uint8_t>(Port::TWIN));
   CHECK_EQ(s.rx_bytes, 4U);
   CHECK_EQ(s.rx_frames, 0U);

@@ -112,7 +112,8 @@ TEST_CASE("telehand: CONFIG errors are precise and change nothing") {
     Nack n;
     REQUIRE(unpack(g_cap.payload[i], g_cap.len[i], n));
     CHECK_EQ(n.error, static_cast<uint8_t>(expect[i]));
-    CHECK_EQ(n.msg_id, ConfigSet::kId);
+    CHECK_EQ(n.request_id, ConfigSet::kId);
+    CHECK_EQ(n.request_seq, 1U);  // set_param sends seq 1
   }
   CHECK_EQ(app.config().scan_hz, 1000U);
   CHECK_EQ(app.config().oversample, 1U);

@@ -3,13 +3,14 @@ real Device (test_device, test_device_faults, test_recorder).
 
 PtyBoard owns the pty pair, the outgoing sequence number, the MCU clock and a thread
 that reads and decodes what the host writes. HELLO is answered with the `info` the
-subclass gives, PING with the board's clock; a subclass answers the rest in `handle`
+subclass gives, PING with the board's clock, each naming its request's seq; a subclass answers the rest in `handle`
 (falling back to `super().handle`) and sends streams from `tick`, called on every
 pass of the loop (about every 0.5 ms).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import threading
 import time
@@ -45,10 +46,10 @@ class PtyBoard:
     def handle(self, msg: Message, seq: int) -> None:
         """Answers one message from the host, `seq` being its sequence number."""
         if isinstance(msg, m.Hello):
-            self.send(self.info)
+            self.send(dataclasses.replace(self.info, request_seq=seq))
         elif isinstance(msg, m.Ping):
             now = self.mcu_us()
-            self.send(m.Pong(msg.token, msg.host_time_us, now, now))
+            self.send(m.Pong(seq, msg.token, msg.host_time_us, now, now))
 
     def tick(self, now: float) -> None:
         """Called once per loop pass with the host's monotonic time: send streams here."""

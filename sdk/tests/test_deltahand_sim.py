@@ -86,8 +86,8 @@ def host_link(hand: VirtualDeltaHand) -> Link:
     return Link(hand, hand.open_serial("host", timeout=0))
 
 
-def is_ack(msg_id: int) -> Callable[[Message], bool]:
-    return lambda x: isinstance(x, m.Ack | m.Nack) and x.msg_id == msg_id
+def is_ack(request_id: int) -> Callable[[Message], bool]:
+    return lambda x: isinstance(x, m.Ack | m.Nack) and x.request_id == request_id
 
 
 def hello(link: Link) -> m.Info:

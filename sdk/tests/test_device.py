@@ -3,6 +3,8 @@ precise exceptions, streams, clock sync."""
 
 from __future__ import annotations
 
+import os
+import struct
 import time
 from collections.abc import Iterator
 
@@ -12,8 +14,10 @@ from pty_board import PtyBoard
 from tilde_sdk.errors import DeviceTimeoutError, DisconnectedError, NackError, ProtocolMismatchError
 from tilde_sdk.link.clock import ClockSync
 from tilde_sdk.link.device import Device
-from tilde_sdk.protocol import Message
+from tilde_sdk.protocol import Message, encode_payload
 from tilde_sdk.protocol import messages as m
+
+OLD_HASH = 0x6CE6CF0B  # the last schema before replies carried request_seq
 
 
 class FakeBoard(PtyBoard):
@@ -21,6 +25,7 @@ class FakeBoard(PtyBoard):
 
     def __init__(self, schema_hash: int = m.SCHEMA_HASH) -> None:
         info = m.Info(
+            0,
             int(m.BoardKind.TELEHAND),
             0,
             2,
@@ -39,7 +44,7 @@ class FakeBoard(PtyBoard):
     def handle(self, msg: Message, seq: int) -> None:
         if isinstance(msg, m.ConfigGet):
             if msg.param in m.PARAMS:
-                self.send(m.ConfigValue(msg.param, msg.index, 42))
+                self.send(m.ConfigValue(seq, msg.param, msg.index, 42))
             else:
                 self.send(m.Nack(msg.ID, seq, int(m.Error.UNKNOWN_PARAM), msg.param))
         elif isinstance(msg, m.SetMode):
@@ -75,7 +80,7 @@ def test_handshake_and_requests(board: FakeBoard) -> None:
 def test_precise_errors(board: FakeBoard) -> None:
     with Device(board.port, timeout=0.2, retries=1) as dev:
         with pytest.raises(NackError) as nack:
-            dev.request(m.ConfigGet(999, 0), lambda x: isinstance(x, m.ConfigValue))
+            dev.request(m.ConfigGet(999, 0), m.ConfigValue)
         assert nack.value.code == m.Error.UNKNOWN_PARAM and nack.value.detail == 999
         with pytest.raises(DeviceTimeoutError, match=r"STATS_GET within 0.200 s \(2 attempt"):
             dev.stats()
@@ -96,6 +101,34 @@ def test_schema_mismatch_is_refused() -> None:
     try:
         with pytest.raises(ProtocolMismatchError, match="0xDEADBEEF"):
             Device(b.port, timeout=0.3)
+    finally:
+        b.close()
+
+
+class OldBoard(FakeBoard):
+    """A build from before request_seq: its 32-byte INFO, board_kind first, is another
+    length than this SDK's, so the decoder rejects it."""
+
+    def handle(self, msg: Message, seq: int) -> None:
+        if isinstance(msg, m.Hello):
+            old = struct.pack("<BBBBBI16BIHB", int(m.BoardKind.TELEHAND), 0, 2, 0, 1, OLD_HASH, *(1,) * 16, 2, 0, 12)
+            os.write(self.master, encode_payload(m.Info.ID, self.seq, old))
+        else:
+            super().handle(msg, seq)
+
+
+def test_an_old_build_is_refused_by_name_though_its_info_does_not_decode() -> None:
+    b = OldBoard()
+    b.start()
+    try:
+        with pytest.raises(ProtocolMismatchError) as err:
+            Device(b.port, timeout=0.2, retries=0)
+        text = str(err.value)
+        assert f"0x{OLD_HASH:08X}" in text and f"0x{m.SCHEMA_HASH:08X}" in text and "TELEHAND" in text
+        with Device(b.port, handshake=False, timeout=0.2, retries=0) as dev:  # what `tilde info` shows
+            info = dev.read_info()
+        assert (info.schema_hash, info.fw_minor, info.board_uid, info.n_joints) == (OLD_HASH, 2, (1,) * 16, 12)
+        assert dev.decoder.counters.length >= 1
     finally:
         b.close()
 

@@ -59,7 +59,7 @@ class ScriptedBoard(PtyBoard):
 
     def __init__(self, busy: int = 0) -> None:
         super().__init__(
-            m.Info(int(m.BoardKind.DELTAHAND), 0, 1, 0, m.PROTOCOL_VERSION, m.SCHEMA_HASH, (3,) * 16, 1, 0, 12)
+            m.Info(0, int(m.BoardKind.DELTAHAND), 0, 1, 0, m.PROTOCOL_VERSION, m.SCHEMA_HASH, (3,) * 16, 1, 0, 12)
         )
         self.busy = busy
         self.busy_sent = 0
@@ -68,7 +68,7 @@ class ScriptedBoard(PtyBoard):
 
     def handle(self, msg: Message, seq: int) -> None:
         if isinstance(msg, m.Ping):
-            self.send(m.Pong(msg.token, msg.host_time_us, 1, 1))
+            self.send(m.Pong(seq, msg.token, msg.host_time_us, 1, 1))
         elif isinstance(msg, m.SetMode):
             if self.busy_sent < self.busy:
                 self.busy_sent += 1
@@ -167,8 +167,8 @@ def test_killed_board_raises_promptly_in_blocked_calls_and_streams(binary: Path,
 
         def blocked() -> None:
             t = time.monotonic()
-            try:  # answered by PONG, which this match refuses: blocks for the full 30 s
-                dev.request(m.Ping(1, 0), lambda _: False, timeout=30.0, retries=0)
+            try:  # answered by PONG, not the STATS it waits for: blocks for the full 30 s
+                dev.request(m.Ping(1, 0), m.Stats, timeout=30.0, retries=0)
             except BaseException as exc:
                 outcome["request"] = exc
             outcome["request_s"] = time.monotonic() - t

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import struct
+
 import pytest
 
-from tilde_sdk.protocol import PROTOCOL_VERSION, SCHEMA_HASH, ProtocolMismatchError, check_info
+from tilde_sdk.protocol import PROTOCOL_VERSION, SCHEMA_HASH, ProtocolMismatchError, check_info, foreign_info
 from tilde_sdk.protocol.messages import BoardKind, Info
 
 
@@ -41,3 +43,16 @@ def test_hash_mismatch_names_both_versions_and_hashes() -> None:
 def test_version_mismatch_is_refused() -> None:
     with pytest.raises(ProtocolMismatchError, match=r"protocol v9 .* protocol v1"):
         check_info(_info(version=9))
+
+
+def test_an_info_of_another_length_still_gives_its_hash() -> None:
+    now = _info(schema=0x12345678)
+    longer = now.pack() + b"\x07" * 6  # a later schema with fields added at the end
+    got = foreign_info(longer)
+    assert got is not None and (got.board_kind, got.fw_minor, got.schema_hash) == (BoardKind.DELTAHAND, 3, 0x12345678)
+    with pytest.raises(ProtocolMismatchError, match="0x12345678"):
+        check_info(got)
+    old = struct.pack("<BBBBBI16BIHB", BoardKind.TELEHAND, 0, 1, 0, 1, 0x6CE6CF0B, *range(16), 3, 4, 12)
+    got = foreign_info(old)  # before request_seq: board_kind first, 32 bytes
+    assert got == Info(0, BoardKind.TELEHAND, 0, 1, 0, 1, 0x6CE6CF0B, tuple(range(16)), 3, 4, 12)
+    assert foreign_info(b"\x01\x02\x03") is None

@@ -123,7 +123,7 @@ class FakeTeleHand(PtyBoard):
 
     def __init__(self, hz: float = 100.0) -> None:
         super().__init__(
-            m.Info(int(m.BoardKind.TELEHAND), 0, 2, 0, m.PROTOCOL_VERSION, m.SCHEMA_HASH), name="fake-telehand"
+            m.Info(0, int(m.BoardKind.TELEHAND), 0, 2, 0, m.PROTOCOL_VERSION, m.SCHEMA_HASH), name="fake-telehand"
         )
         self.hz = hz
         self.count = 0
@@ -131,7 +131,7 @@ class FakeTeleHand(PtyBoard):
 
     def handle(self, msg: Message, seq: int) -> None:
         if isinstance(msg, m.ConfigGet):
-            self.send(m.ConfigValue(msg.param, msg.index, int(self.hz)))
+            self.send(m.ConfigValue(seq, msg.param, msg.index, int(self.hz)))
         else:  # HELLO, PING
             super().handle(msg, seq)
 

@@ -43,6 +43,10 @@ def render(s: Schema) -> str:
         f"- The twin link (TeleHand UART1 to DeltaHand Serial1) runs at {s.twin_baud} baud, 8N1.",
         "- The handshake is HELLO -> INFO. The SDK refuses to talk to a board whose protocol version or schema "
         "hash differs from its own and names both.",
+        "- Replies name their request: INFO, PONG, CONFIG_VALUE and STATS carry its seq in `request_seq`, ACK and "
+        "NACK its id and seq in `request_id` and `request_seq`. A host matches a reply to its request by these and "
+        "the reply's type, never by content, so several requests of one kind may be in flight; a reply's own header "
+        "seq is the board's counter.",
         "",
         "## Messages",
         "",

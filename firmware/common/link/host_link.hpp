@@ -1,6 +1,8 @@
 // The board end of the host link, shared by both boards: frames go out through one
 // sequence counter into the port's transmit queue, with ACK/NACK and the replies every
-// board builds the same way. Received bytes go through feed_frames().
+// board builds the same way; each reply names its request's seq (request_seq), so a
+// host can have several requests of one kind in flight. Received bytes go through
+// feed_frames().
 #pragma once
 
 #include <stddef.h>
@@ -65,15 +67,15 @@ class HostLink {
 
   void ack(const proto::FrameView& f) {
     proto::Ack a;
-    a.msg_id = f.id;
-    a.seq = f.seq;
+    a.request_id = f.id;
+    a.request_seq = f.seq;
     send(a);
   }
 
   void nack(const proto::FrameView& f, proto::Error e, uint16_t detail) {
     proto::Nack m;
-    m.msg_id = f.id;
-    m.seq = f.seq;
+    m.request_id = f.id;
+    m.request_seq = f.seq;
     m.error = static_cast<uint8_t>(e);
     m.detail = detail;
     send(m);
@@ -89,8 +91,10 @@ class HostLink {
     return false;
   }
 
-  void info(proto::BoardKind kind, const uint8_t (&uid)[16], uint32_t capabilities, uint16_t status) {
+  void info(const proto::FrameView& f, proto::BoardKind kind, const uint8_t (&uid)[16], uint32_t capabilities,
+            uint16_t status) {
     proto::Info m;
+    m.request_seq = f.seq;
     m.board_kind = static_cast<uint8_t>(kind);
     m.fw_major = kFwMajor;
     m.fw_minor = kFwMinor;
@@ -112,6 +116,7 @@ class HostLink {
       return;
     }
     proto::Pong r;
+    r.request_seq = f.seq;
     r.token = p.token;
     r.host_time_us = p.host_time_us;
     r.mcu_rx_us = now_us;
@@ -132,12 +137,13 @@ class HostLink {
     if (e != proto::Error::NONE) {
       nack(f, e, g.param);
     } else {
-      config_value(g.param, g.index, value);
+      config_value(f, g.param, g.index, value);
     }
   }
 
-  void config_value(uint16_t param, uint8_t index, int32_t value) {
+  void config_value(const proto::FrameView& f, uint16_t param, uint8_t index, int32_t value) {
     proto::ConfigValue v;
+    v.request_seq = f.seq;
     v.param = param;
     v.index = index;
     v.value = value;

@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x6CE6CF0BUL;
+constexpr uint32_t kSchemaHash = 0xDFE5548FUL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -217,10 +217,11 @@ inline bool unpack(const uint8_t* p, size_t len, Hello& m) {
   return true;
 }
 
-// INFO (0x02, d2h): Who the board is. Sent in answer to HELLO.
+// INFO (0x02, d2h): Who the board is. Sent in answer to HELLO. request_seq to schema_hash keep their place in later schemas: a host reads the hash whatever the length of a board's INFO, and refuses another schema by name.
 struct Info {
   static constexpr uint8_t kId = 0x02;
-  static constexpr size_t kPayloadSize = 32;
+  static constexpr size_t kPayloadSize = 34;
+  uint16_t request_seq;
   uint8_t board_kind;  // enum BoardKind
   uint8_t fw_major;
   uint8_t fw_minor;
@@ -233,6 +234,7 @@ struct Info {
   uint8_t n_joints;
 };
 inline void pack(const Info& m, uint8_t* p) {
+  p = put_u16(p, m.request_seq);
   p = put_u8(p, m.board_kind);
   p = put_u8(p, m.fw_major);
   p = put_u8(p, m.fw_minor);
@@ -246,31 +248,32 @@ inline void pack(const Info& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Info& m) {
   if (len != Info::kPayloadSize) { return false; }
-  m.board_kind = get_u8(p + 0);
-  m.fw_major = get_u8(p + 1);
-  m.fw_minor = get_u8(p + 2);
-  m.fw_patch = get_u8(p + 3);
-  m.protocol_version = get_u8(p + 4);
-  m.schema_hash = get_u32(p + 5);
-  m.board_uid[0] = get_u8(p + 9);
-  m.board_uid[1] = get_u8(p + 10);
-  m.board_uid[2] = get_u8(p + 11);
-  m.board_uid[3] = get_u8(p + 12);
-  m.board_uid[4] = get_u8(p + 13);
-  m.board_uid[5] = get_u8(p + 14);
-  m.board_uid[6] = get_u8(p + 15);
-  m.board_uid[7] = get_u8(p + 16);
-  m.board_uid[8] = get_u8(p + 17);
-  m.board_uid[9] = get_u8(p + 18);
-  m.board_uid[10] = get_u8(p + 19);
-  m.board_uid[11] = get_u8(p + 20);
-  m.board_uid[12] = get_u8(p + 21);
-  m.board_uid[13] = get_u8(p + 22);
-  m.board_uid[14] = get_u8(p + 23);
-  m.board_uid[15] = get_u8(p + 24);
-  m.capabilities = get_u32(p + 25);
-  m.status = get_u16(p + 29);
-  m.n_joints = get_u8(p + 31);
+  m.request_seq = get_u16(p + 0);
+  m.board_kind = get_u8(p + 2);
+  m.fw_major = get_u8(p + 3);
+  m.fw_minor = get_u8(p + 4);
+  m.fw_patch = get_u8(p + 5);
+  m.protocol_version = get_u8(p + 6);
+  m.schema_hash = get_u32(p + 7);
+  m.board_uid[0] = get_u8(p + 11);
+  m.board_uid[1] = get_u8(p + 12);
+  m.board_uid[2] = get_u8(p + 13);
+  m.board_uid[3] = get_u8(p + 14);
+  m.board_uid[4] = get_u8(p + 15);
+  m.board_uid[5] = get_u8(p + 16);
+  m.board_uid[6] = get_u8(p + 17);
+  m.board_uid[7] = get_u8(p + 18);
+  m.board_uid[8] = get_u8(p + 19);
+  m.board_uid[9] = get_u8(p + 20);
+  m.board_uid[10] = get_u8(p + 21);
+  m.board_uid[11] = get_u8(p + 22);
+  m.board_uid[12] = get_u8(p + 23);
+  m.board_uid[13] = get_u8(p + 24);
+  m.board_uid[14] = get_u8(p + 25);
+  m.board_uid[15] = get_u8(p + 26);
+  m.capabilities = get_u32(p + 27);
+  m.status = get_u16(p + 31);
+  m.n_joints = get_u8(p + 33);
   return true;
 }
 
@@ -295,13 +298,15 @@ inline bool unpack(const uint8_t* p, size_t len, Ping& m) {
 // PONG (0x04, d2h): Answer to PING, with the MCU clock at receipt and at send.
 struct Pong {
   static constexpr uint8_t kId = 0x04;
-  static constexpr size_t kPayloadSize = 20;
+  static constexpr size_t kPayloadSize = 22;
+  uint16_t request_seq;
   uint32_t token;
   uint64_t host_time_us;  // [us]
   uint32_t mcu_rx_us;  // [us]
   uint32_t mcu_tx_us;  // [us]
 };
 inline void pack(const Pong& m, uint8_t* p) {
+  p = put_u16(p, m.request_seq);
   p = put_u32(p, m.token);
   p = put_u64(p, m.host_time_us);
   p = put_u32(p, m.mcu_rx_us);
@@ -309,10 +314,11 @@ inline void pack(const Pong& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Pong& m) {
   if (len != Pong::kPayloadSize) { return false; }
-  m.token = get_u32(p + 0);
-  m.host_time_us = get_u64(p + 4);
-  m.mcu_rx_us = get_u32(p + 12);
-  m.mcu_tx_us = get_u32(p + 16);
+  m.request_seq = get_u16(p + 0);
+  m.token = get_u32(p + 2);
+  m.host_time_us = get_u64(p + 6);
+  m.mcu_rx_us = get_u32(p + 14);
+  m.mcu_tx_us = get_u32(p + 18);
   return true;
 }
 
@@ -508,21 +514,24 @@ inline bool unpack(const uint8_t* p, size_t len, ConfigSet& m) {
 // CONFIG_VALUE (0x23, d2h): One parameter's value.
 struct ConfigValue {
   static constexpr uint8_t kId = 0x23;
-  static constexpr size_t kPayloadSize = 7;
+  static constexpr size_t kPayloadSize = 9;
+  uint16_t request_seq;
   uint16_t param;
   uint8_t index;
   int32_t value;
 };
 inline void pack(const ConfigValue& m, uint8_t* p) {
+  p = put_u16(p, m.request_seq);
   p = put_u16(p, m.param);
   p = put_u8(p, m.index);
   p = put_i32(p, m.value);
 }
 inline bool unpack(const uint8_t* p, size_t len, ConfigValue& m) {
   if (len != ConfigValue::kPayloadSize) { return false; }
-  m.param = get_u16(p + 0);
-  m.index = get_u8(p + 2);
-  m.value = get_i32(p + 3);
+  m.request_seq = get_u16(p + 0);
+  m.param = get_u16(p + 2);
+  m.index = get_u8(p + 4);
+  m.value = get_i32(p + 5);
   return true;
 }
 
@@ -545,17 +554,17 @@ inline bool unpack(const uint8_t* p, size_t len, ConfigStore& m) {
 struct Ack {
   static constexpr uint8_t kId = 0x30;
   static constexpr size_t kPayloadSize = 3;
-  uint8_t msg_id;
-  uint16_t seq;
+  uint8_t request_id;
+  uint16_t request_seq;
 };
 inline void pack(const Ack& m, uint8_t* p) {
-  p = put_u8(p, m.msg_id);
-  p = put_u16(p, m.seq);
+  p = put_u8(p, m.request_id);
+  p = put_u16(p, m.request_seq);
 }
 inline bool unpack(const uint8_t* p, size_t len, Ack& m) {
   if (len != Ack::kPayloadSize) { return false; }
-  m.msg_id = get_u8(p + 0);
-  m.seq = get_u16(p + 1);
+  m.request_id = get_u8(p + 0);
+  m.request_seq = get_u16(p + 1);
   return true;
 }
 
@@ -563,21 +572,21 @@ inline bool unpack(const uint8_t* p, size_t len, Ack& m) {
 struct Nack {
   static constexpr uint8_t kId = 0x31;
   static constexpr size_t kPayloadSize = 6;
-  uint8_t msg_id;
-  uint16_t seq;
+  uint8_t request_id;
+  uint16_t request_seq;
   uint8_t error;  // enum Error
   uint16_t detail;
 };
 inline void pack(const Nack& m, uint8_t* p) {
-  p = put_u8(p, m.msg_id);
-  p = put_u16(p, m.seq);
+  p = put_u8(p, m.request_id);
+  p = put_u16(p, m.request_seq);
   p = put_u8(p, m.error);
   p = put_u16(p, m.detail);
 }
 inline bool unpack(const uint8_t* p, size_t len, Nack& m) {
   if (len != Nack::kPayloadSize) { return false; }
-  m.msg_id = get_u8(p + 0);
-  m.seq = get_u16(p + 1);
+  m.request_id = get_u8(p + 0);
+  m.request_seq = get_u16(p + 1);
   m.error = get_u8(p + 3);
   m.detail = get_u16(p + 4);
   return true;
@@ -601,7 +610,8 @@ inline bool unpack(const uint8_t* p, size_t len, StatsGet& m) {
 // STATS (0x33, d2h): Link counters of one port, and loop timing.
 struct Stats {
   static constexpr uint8_t kId = 0x33;
-  static constexpr size_t kPayloadSize = 65;
+  static constexpr size_t kPayloadSize = 67;
+  uint16_t request_seq;
   uint8_t port;  // enum Port
   uint32_t uptime_us;  // [us]
   uint32_t rx_bytes;  // [bytes]
@@ -623,6 +633,7 @@ struct Stats {
   uint16_t status;  // bits Status
 };
 inline void pack(const Stats& m, uint8_t* p) {
+  p = put_u16(p, m.request_seq);
   p = put_u8(p, m.port);
   p = put_u32(p, m.uptime_us);
   p = put_u32(p, m.rx_bytes);
@@ -645,25 +656,26 @@ inline void pack(const Stats& m, uint8_t* p) {
 }
 inline bool unpack(const uint8_t* p, size_t len, Stats& m) {
   if (len != Stats::kPayloadSize) { return false; }
-  m.port = get_u8(p + 0);
-  m.uptime_us = get_u32(p + 1);
-  m.rx_bytes = get_u32(p + 5);
-  m.rx_frames = get_u32(p + 9);
-  m.rx_lost = get_u32(p + 13);
-  m.tx_frames = get_u32(p + 17);
-  m.tx_dropped = get_u32(p + 21);
-  m.err_short = get_u32(p + 25);
-  m.err_too_long = get_u32(p + 29);
-  m.err_cobs = get_u32(p + 33);
-  m.err_crc = get_u32(p + 37);
-  m.err_version = get_u32(p + 41);
-  m.err_unknown_id = get_u32(p + 45);
-  m.err_length = get_u32(p + 49);
-  m.loop_hz = get_u16(p + 53);
-  m.loop_jitter_us = get_u16(p + 55);
-  m.loop_overruns = get_u32(p + 57);
-  m.idle_permille = get_u16(p + 61);
-  m.status = get_u16(p + 63);
+  m.request_seq = get_u16(p + 0);
+  m.port = get_u8(p + 2);
+  m.uptime_us = get_u32(p + 3);
+  m.rx_bytes = get_u32(p + 7);
+  m.rx_frames = get_u32(p + 11);
+  m.rx_lost = get_u32(p + 15);
+  m.tx_frames = get_u32(p + 19);
+  m.tx_dropped = get_u32(p + 23);
+  m.err_short = get_u32(p + 27);
+  m.err_too_long = get_u32(p + 31);
+  m.err_cobs = get_u32(p + 35);
+  m.err_crc = get_u32(p + 39);
+  m.err_version = get_u32(p + 43);
+  m.err_unknown_id = get_u32(p + 47);
+  m.err_length = get_u32(p + 51);
+  m.loop_hz = get_u16(p + 55);
+  m.loop_jitter_us = get_u16(p + 57);
+  m.loop_overruns = get_u32(p + 59);
+  m.idle_permille = get_u16(p + 63);
+  m.status = get_u16(p + 65);
   return true;
 }
 
@@ -715,11 +727,11 @@ inline int payload_size(uint8_t id) {
     case 0x01:
       return 5;
     case 0x02:
-      return 32;
+      return 34;
     case 0x03:
       return 12;
     case 0x04:
-      return 20;
+      return 22;
     case 0x10:
       return 24;
     case 0x11:
@@ -733,7 +745,7 @@ inline int payload_size(uint8_t id) {
     case 0x22:
       return 7;
     case 0x23:
-      return 7;
+      return 9;
     case 0x24:
       return 1;
     case 0x30:
@@ -743,7 +755,7 @@ inline int payload_size(uint8_t id) {
     case 0x32:
       return 1;
     case 0x33:
-      return 65;
+      return 67;
     case 0x40:
       return 12;
     case 0x41:

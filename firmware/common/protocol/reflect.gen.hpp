@@ -21,29 +21,31 @@ inline void from_values(const int64_t* v, Hello& m) {
 }
 
 inline size_t to_values(const Info& m, int64_t* v) {
-  v[0] = static_cast<int64_t>(m.board_kind);
-  v[1] = static_cast<int64_t>(m.fw_major);
-  v[2] = static_cast<int64_t>(m.fw_minor);
-  v[3] = static_cast<int64_t>(m.fw_patch);
-  v[4] = static_cast<int64_t>(m.protocol_version);
-  v[5] = static_cast<int64_t>(m.schema_hash);
-  for (size_t i = 0; i < 16; ++i) { v[6 + i] = static_cast<int64_t>(m.board_uid[i]); }
-  v[22] = static_cast<int64_t>(m.capabilities);
-  v[23] = static_cast<int64_t>(m.status);
-  v[24] = static_cast<int64_t>(m.n_joints);
-  return 25;
+  v[0] = static_cast<int64_t>(m.request_seq);
+  v[1] = static_cast<int64_t>(m.board_kind);
+  v[2] = static_cast<int64_t>(m.fw_major);
+  v[3] = static_cast<int64_t>(m.fw_minor);
+  v[4] = static_cast<int64_t>(m.fw_patch);
+  v[5] = static_cast<int64_t>(m.protocol_version);
+  v[6] = static_cast<int64_t>(m.schema_hash);
+  for (size_t i = 0; i < 16; ++i) { v[7 + i] = static_cast<int64_t>(m.board_uid[i]); }
+  v[23] = static_cast<int64_t>(m.capabilities);
+  v[24] = static_cast<int64_t>(m.status);
+  v[25] = static_cast<int64_t>(m.n_joints);
+  return 26;
 }
 inline void from_values(const int64_t* v, Info& m) {
-  m.board_kind = static_cast<uint8_t>(v[0]);
-  m.fw_major = static_cast<uint8_t>(v[1]);
-  m.fw_minor = static_cast<uint8_t>(v[2]);
-  m.fw_patch = static_cast<uint8_t>(v[3]);
-  m.protocol_version = static_cast<uint8_t>(v[4]);
-  m.schema_hash = static_cast<uint32_t>(v[5]);
-  for (size_t i = 0; i < 16; ++i) { m.board_uid[i] = static_cast<uint8_t>(v[6 + i]); }
-  m.capabilities = static_cast<uint32_t>(v[22]);
-  m.status = static_cast<uint16_t>(v[23]);
-  m.n_joints = static_cast<uint8_t>(v[24]);
+  m.request_seq = static_cast<uint16_t>(v[0]);
+  m.board_kind = static_cast<uint8_t>(v[1]);
+  m.fw_major = static_cast<uint8_t>(v[2]);
+  m.fw_minor = static_cast<uint8_t>(v[3]);
+  m.fw_patch = static_cast<uint8_t>(v[4]);
+  m.protocol_version = static_cast<uint8_t>(v[5]);
+  m.schema_hash = static_cast<uint32_t>(v[6]);
+  for (size_t i = 0; i < 16; ++i) { m.board_uid[i] = static_cast<uint8_t>(v[7 + i]); }
+  m.capabilities = static_cast<uint32_t>(v[23]);
+  m.status = static_cast<uint16_t>(v[24]);
+  m.n_joints = static_cast<uint8_t>(v[25]);
 }
 
 inline size_t to_values(const Ping& m, int64_t* v) {
@@ -57,17 +59,19 @@ inline void from_values(const int64_t* v, Ping& m) {
 }
 
 inline size_t to_values(const Pong& m, int64_t* v) {
-  v[0] = static_cast<int64_t>(m.token);
-  v[1] = static_cast<int64_t>(m.host_time_us);
-  v[2] = static_cast<int64_t>(m.mcu_rx_us);
-  v[3] = static_cast<int64_t>(m.mcu_tx_us);
-  return 4;
+  v[0] = static_cast<int64_t>(m.request_seq);
+  v[1] = static_cast<int64_t>(m.token);
+  v[2] = static_cast<int64_t>(m.host_time_us);
+  v[3] = static_cast<int64_t>(m.mcu_rx_us);
+  v[4] = static_cast<int64_t>(m.mcu_tx_us);
+  return 5;
 }
 inline void from_values(const int64_t* v, Pong& m) {
-  m.token = static_cast<uint32_t>(v[0]);
-  m.host_time_us = static_cast<uint64_t>(v[1]);
-  m.mcu_rx_us = static_cast<uint32_t>(v[2]);
-  m.mcu_tx_us = static_cast<uint32_t>(v[3]);
+  m.request_seq = static_cast<uint16_t>(v[0]);
+  m.token = static_cast<uint32_t>(v[1]);
+  m.host_time_us = static_cast<uint64_t>(v[2]);
+  m.mcu_rx_us = static_cast<uint32_t>(v[3]);
+  m.mcu_tx_us = static_cast<uint32_t>(v[4]);
 }
 
 inline size_t to_values(const SetTargets& m, int64_t* v) {
@@ -141,15 +145,17 @@ inline void from_values(const int64_t* v, ConfigSet& m) {
 }
 
 inline size_t to_values(const ConfigValue& m, int64_t* v) {
-  v[0] = static_cast<int64_t>(m.param);
-  v[1] = static_cast<int64_t>(m.index);
-  v[2] = static_cast<int64_t>(m.value);
-  return 3;
+  v[0] = static_cast<int64_t>(m.request_seq);
+  v[1] = static_cast<int64_t>(m.param);
+  v[2] = static_cast<int64_t>(m.index);
+  v[3] = static_cast<int64_t>(m.value);
+  return 4;
 }
 inline void from_values(const int64_t* v, ConfigValue& m) {
-  m.param = static_cast<uint16_t>(v[0]);
-  m.index = static_cast<uint8_t>(v[1]);
-  m.value = static_cast<int32_t>(v[2]);
+  m.request_seq = static_cast<uint16_t>(v[0]);
+  m.param = static_cast<uint16_t>(v[1]);
+  m.index = static_cast<uint8_t>(v[2]);
+  m.value = static_cast<int32_t>(v[3]);
 }
 
 inline size_t to_values(const ConfigStore& m, int64_t* v) {
@@ -161,25 +167,25 @@ inline void from_values(const int64_t* v, ConfigStore& m) {
 }
 
 inline size_t to_values(const Ack& m, int64_t* v) {
-  v[0] = static_cast<int64_t>(m.msg_id);
-  v[1] = static_cast<int64_t>(m.seq);
+  v[0] = static_cast<int64_t>(m.request_id);
+  v[1] = static_cast<int64_t>(m.request_seq);
   return 2;
 }
 inline void from_values(const int64_t* v, Ack& m) {
-  m.msg_id = static_cast<uint8_t>(v[0]);
-  m.seq = static_cast<uint16_t>(v[1]);
+  m.request_id = static_cast<uint8_t>(v[0]);
+  m.request_seq = static_cast<uint16_t>(v[1]);
 }
 
 inline size_t to_values(const Nack& m, int64_t* v) {
-  v[0] = static_cast<int64_t>(m.msg_id);
-  v[1] = static_cast<int64_t>(m.seq);
+  v[0] = static_cast<int64_t>(m.request_id);
+  v[1] = static_cast<int64_t>(m.request_seq);
   v[2] = static_cast<int64_t>(m.error);
   v[3] = static_cast<int64_t>(m.detail);
   return 4;
 }
 inline void from_values(const int64_t* v, Nack& m) {
-  m.msg_id = static_cast<uint8_t>(v[0]);
-  m.seq = static_cast<uint16_t>(v[1]);
+  m.request_id = static_cast<uint8_t>(v[0]);
+  m.request_seq = static_cast<uint16_t>(v[1]);
   m.error = static_cast<uint8_t>(v[2]);
   m.detail = static_cast<uint16_t>(v[3]);
 }
@@ -193,47 +199,49 @@ inline void from_values(const int64_t* v, StatsGet& m) {
 }
 
 inline size_t to_values(const Stats& m, int64_t* v) {
-  v[0] = static_cast<int64_t>(m.port);
-  v[1] = static_cast<int64_t>(m.uptime_us);
-  v[2] = static_cast<int64_t>(m.rx_bytes);
-  v[3] = static_cast<int64_t>(m.rx_frames);
-  v[4] = static_cast<int64_t>(m.rx_lost);
-  v[5] = static_cast<int64_t>(m.tx_frames);
-  v[6] = static_cast<int64_t>(m.tx_dropped);
-  v[7] = static_cast<int64_t>(m.err_short);
-  v[8] = static_cast<int64_t>(m.err_too_long);
-  v[9] = static_cast<int64_t>(m.err_cobs);
-  v[10] = static_cast<int64_t>(m.err_crc);
-  v[11] = static_cast<int64_t>(m.err_version);
-  v[12] = static_cast<int64_t>(m.err_unknown_id);
-  v[13] = static_cast<int64_t>(m.err_length);
-  v[14] = static_cast<int64_t>(m.loop_hz);
-  v[15] = static_cast<int64_t>(m.loop_jitter_us);
-  v[16] = static_cast<int64_t>(m.loop_overruns);
-  v[17] = static_cast<int64_t>(m.idle_permille);
-  v[18] = static_cast<int64_t>(m.status);
-  return 19;
+  v[0] = static_cast<int64_t>(m.request_seq);
+  v[1] = static_cast<int64_t>(m.port);
+  v[2] = static_cast<int64_t>(m.uptime_us);
+  v[3] = static_cast<int64_t>(m.rx_bytes);
+  v[4] = static_cast<int64_t>(m.rx_frames);
+  v[5] = static_cast<int64_t>(m.rx_lost);
+  v[6] = static_cast<int64_t>(m.tx_frames);
+  v[7] = static_cast<int64_t>(m.tx_dropped);
+  v[8] = static_cast<int64_t>(m.err_short);
+  v[9] = static_cast<int64_t>(m.err_too_long);
+  v[10] = static_cast<int64_t>(m.err_cobs);
+  v[11] = static_cast<int64_t>(m.err_crc);
+  v[12] = static_cast<int64_t>(m.err_version);
+  v[13] = static_cast<int64_t>(m.err_unknown_id);
+  v[14] = static_cast<int64_t>(m.err_length);
+  v[15] = static_cast<int64_t>(m.loop_hz);
+  v[16] = static_cast<int64_t>(m.loop_jitter_us);
+  v[17] = static_cast<int64_t>(m.loop_overruns);
+  v[18] = static_cast<int64_t>(m.idle_permille);
+  v[19] = static_cast<int64_t>(m.status);
+  return 20;
 }
 inline void from_values(const int64_t* v, Stats& m) {
-  m.port = static_cast<uint8_t>(v[0]);
-  m.uptime_us = static_cast<uint32_t>(v[1]);
-  m.rx_bytes = static_cast<uint32_t>(v[2]);
-  m.rx_frames = static_cast<uint32_t>(v[3]);
-  m.rx_lost = static_cast<uint32_t>(v[4]);
-  m.tx_frames = static_cast<uint32_t>(v[5]);
-  m.tx_dropped = static_cast<uint32_t>(v[6]);
-  m.err_short = static_cast<uint32_t>(v[7]);
-  m.err_too_long = static_cast<uint32_t>(v[8]);
-  m.err_cobs = static_cast<uint32_t>(v[9]);
-  m.err_crc = static_cast<uint32_t>(v[10]);
-  m.err_version = static_cast<uint32_t>(v[11]);
-  m.err_unknown_id = static_cast<uint32_t>(v[12]);
-  m.err_length = static_cast<uint32_t>(v[13]);
-  m.loop_hz = static_cast<uint16_t>(v[14]);
-  m.loop_jitter_us = static_cast<uint16_t>(v[15]);
-  m.loop_overruns = static_cast<uint32_t>(v[16]);
-  m.idle_permille = static_cast<uint16_t>(v[17]);
-  m.status = static_cast<uint16_t>(v[18]);
+  m.request_seq = static_cast<uint16_t>(v[0]);
+  m.port = static_cast<uint8_t>(v[1]);
+  m.uptime_us = static_cast<uint32_t>(v[2]);
+  m.rx_bytes = static_cast<uint32_t>(v[3]);
+  m.rx_frames = static_cast<uint32_t>(v[4]);
+  m.rx_lost = static_cast<uint32_t>(v[5]);
+  m.tx_frames = static_cast<uint32_t>(v[6]);
+  m.tx_dropped = static_cast<uint32_t>(v[7]);
+  m.err_short = static_cast<uint32_t>(v[8]);
+  m.err_too_long = static_cast<uint32_t>(v[9]);
+  m.err_cobs = static_cast<uint32_t>(v[10]);
+  m.err_crc = static_cast<uint32_t>(v[11]);
+  m.err_version = static_cast<uint32_t>(v[12]);
+  m.err_unknown_id = static_cast<uint32_t>(v[13]);
+  m.err_length = static_cast<uint32_t>(v[14]);
+  m.loop_hz = static_cast<uint16_t>(v[15]);
+  m.loop_jitter_us = static_cast<uint16_t>(v[16]);
+  m.loop_overruns = static_cast<uint32_t>(v[17]);
+  m.idle_permille = static_cast<uint16_t>(v[18]);
+  m.status = static_cast<uint16_t>(v[19]);
 }
 
 inline size_t to_values(const Fault& m, int64_t* v) {
@@ -266,11 +274,11 @@ inline int value_count(uint8_t id) {
     case 0x01:
       return 2;
     case 0x02:
-      return 25;
+      return 26;
     case 0x03:
       return 2;
     case 0x04:
-      return 4;
+      return 5;
     case 0x10:
       return 12;
     case 0x11:
@@ -284,7 +292,7 @@ inline int value_count(uint8_t id) {
     case 0x22:
       return 3;
     case 0x23:
-      return 3;
+      return 4;
     case 0x24:
       return 1;
     case 0x30:
@@ -294,7 +302,7 @@ inline int value_count(uint8_t id) {
     case 0x32:
       return 1;
     case 0x33:
-      return 19;
+      return 20;
     case 0x40:
       return 5;
     case 0x41:
@@ -413,11 +421,11 @@ inline int reflect_pack(uint8_t id, const int64_t* v, size_t n, uint8_t* payload
       return 5;
     }
     case 0x02: {
-      if (n != 25) { return -1; }
+      if (n != 26) { return -1; }
       Info m;
       from_values(v, m);
       pack(m, payload);
-      return 32;
+      return 34;
     }
     case 0x03: {
       if (n != 2) { return -1; }
@@ -427,11 +435,11 @@ inline int reflect_pack(uint8_t id, const int64_t* v, size_t n, uint8_t* payload
       return 12;
     }
     case 0x04: {
-      if (n != 4) { return -1; }
+      if (n != 5) { return -1; }
       Pong m;
       from_values(v, m);
       pack(m, payload);
-      return 20;
+      return 22;
     }
     case 0x10: {
       if (n != 12) { return -1; }
@@ -476,11 +484,11 @@ inline int reflect_pack(uint8_t id, const int64_t* v, size_t n, uint8_t* payload
       return 7;
     }
     case 0x23: {
-      if (n != 3) { return -1; }
+      if (n != 4) { return -1; }
       ConfigValue m;
       from_values(v, m);
       pack(m, payload);
-      return 7;
+      return 9;
     }
     case 0x24: {
       if (n != 1) { return -1; }
@@ -511,11 +519,11 @@ inline int reflect_pack(uint8_t id, const int64_t* v, size_t n, uint8_t* payload
       return 1;
     }
     case 0x33: {
-      if (n != 19) { return -1; }
+      if (n != 20) { return -1; }
       Stats m;
       from_values(v, m);
       pack(m, payload);
-      return 65;
+      return 67;
     }
     case 0x40: {
       if (n != 5) { return -1; }

@@ -126,7 +126,7 @@ class BoardServices {
   void serve(const proto::FrameView& f, uint32_t now_us) {
     switch (f.id) {
       case proto::Hello::kId:
-        serve_hello();
+        serve_hello(f);
         break;
       case proto::Ping::kId:
         serve_ping(f, now_us);
@@ -170,8 +170,8 @@ class BoardServices {
 
   // One function per request. HELLO stays out of line: inlined, INFO's frame buffer sat
   // in serve()'s stack frame under every other request (+92 B of stack on the AVR).
-  __attribute__((noinline)) void serve_hello() {
-    host_.info(app().kind(), app().uid(), app().capabilities(), app().status());
+  __attribute__((noinline)) void serve_hello(const proto::FrameView& f) {
+    host_.info(f, app().kind(), app().uid(), app().capabilities(), app().status());
   }
 
   void serve_ping(const proto::FrameView& f, uint32_t now_us) { host_.pong(f, now_us); }
@@ -207,7 +207,7 @@ class BoardServices {
     }
     int32_t value = 0;
     config_get(config_, s.param, s.index, value);
-    host_.config_value(s.param, s.index, value);
+    host_.config_value(f, s.param, s.index, value);
   }
 
   void serve_config_store(const proto::FrameView& f) {
@@ -264,6 +264,7 @@ class BoardServices {
     }
     const bool host = g.port == static_cast<uint8_t>(proto::Port::HOST);
     proto::Stats s;
+    s.request_seq = f.seq;
     // Counted before this STATS frame is queued.
     fill_link_stats(s, static_cast<proto::Port>(g.port), now_us, host ? host_rx_.counters() : twin_rx_.counters(),
                     rx_lost_[host ? 0 : 1], host ? host_.queue().frames() : twin_tx_.frames(),

@@ -110,10 +110,10 @@ void Rig::fault_clear(uint16_t mask) {
   send(c);
 }
 
-void Rig::stats_get() {
+uint16_t Rig::stats_get() {
   tilde::proto::StatsGet g;
   g.port = static_cast<uint8_t>(tilde::proto::Port::HOST);
-  send(g);
+  return send(g);
 }
 
 Decoded Rig::host(size_t session) const {

@@ -67,17 +67,20 @@ class Rig {
     return true;
   }
 
+  // Returns the frame's seq, which the reply names.
   template <typename M>
-  void send(const M& m) {
+  uint16_t send(const M& m) {
     uint8_t wire[tilde::proto::kMaxWireFrame];
-    const size_t n = tilde::proto::encode_message(m, host_seq_++, wire, sizeof wire);
+    const uint16_t seq = host_seq_++;
+    const size_t n = tilde::proto::encode_message(m, seq, wire, sizeof wire);
     host_send(wire, n);
+    return seq;
   }
   void host_send(const uint8_t* data, size_t n);
   void set_mode(tilde::proto::Mode m);
   void set_targets_um(int16_t um);
   void fault_clear(uint16_t mask);
-  void stats_get();
+  uint16_t stats_get();  // the request's seq
 
   // The host's bytes of one USB session decoded (the last session by default).
   Decoded host(size_t session = SIZE_MAX) const;

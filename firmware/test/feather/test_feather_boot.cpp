@@ -28,14 +28,15 @@ bool last(const Decoded& d, M& m) {
   return false;
 }
 
-uint8_t last_ack_or_nack(const Decoded& d, uint8_t msg_id, uint8_t& error) {
+// The ACK or NACK that names the request (id and seq).
+uint8_t ack_or_nack(const Decoded& d, uint8_t request_id, uint16_t request_seq, uint8_t& error) {
   for (auto it = d.frames.rbegin(); it != d.frames.rend(); ++it) {
     tilde::proto::Ack a;
     tilde::proto::Nack n;
-    if (feather_test::unpack(*it, a) && a.msg_id == msg_id) {
+    if (feather_test::unpack(*it, a) && a.request_id == request_id && a.request_seq == request_seq) {
       return a.kId;
     }
-    if (feather_test::unpack(*it, n) && n.msg_id == msg_id) {
+    if (feather_test::unpack(*it, n) && n.request_id == request_id && n.request_seq == request_seq) {
       error = n.error;
       return n.kId;
     }
@@ -51,10 +52,10 @@ void config_set(Rig& rig, uint16_t param, uint8_t index, int32_t value) {
   rig.send(s);
 }
 
-void config_store(Rig& rig, tilde::proto::ConfigAction a) {
+uint16_t config_store(Rig& rig, tilde::proto::ConfigAction a) {
   tilde::proto::ConfigStore s;
   s.action = static_cast<uint8_t>(a);
-  rig.send(s);
+  return rig.send(s);
 }
 
 }  // namespace
@@ -74,7 +75,7 @@ TEST_CASE("feather boot: setup() configures the chips with the motors coasting a
   tilde::proto::Hello h{};
   h.host_protocol_version = tilde::proto::kProtocolVersion;
   h.host_schema_hash = tilde::proto::kSchemaHash;
-  rig.send(h);
+  const uint16_t hello_seq = rig.send(h);
   rig.run_for_ms(100);
   CHECK_EQ(Wire.clock_hz(), 400000U);
 
@@ -82,6 +83,7 @@ TEST_CASE("feather boot: setup() configures the chips with the motors coasting a
   CHECK_EQ(d.counters.errors(), 0U);
   tilde::proto::Info info{};
   REQUIRE(last(d, info));
+  CHECK_EQ(info.request_seq, hello_seq);
   CHECK_EQ(info.board_kind, static_cast<uint8_t>(tilde::proto::BoardKind::DELTAHAND));
   for (uint8_t i = 0; i < 16; ++i) {
     CHECK_EQ(info.board_uid[i], i);  // fake_samd::kSerialWords
@@ -107,30 +109,31 @@ TEST_CASE("feather flash: SAVE programs the rows and LOAD reads them back and a 
   rig.boot();
   rig.run_for_ms(20);
   config_set(rig, tilde::proto::param::kKp, 3, 1234);
-  config_store(rig, tilde::proto::ConfigAction::SAVE);
+  uint16_t seq = config_store(rig, tilde::proto::ConfigAction::SAVE);
   rig.run_for_ms(20);
   uint8_t err = 0;
-  CHECK_EQ(last_ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, err), tilde::proto::Ack::kId);
+  CHECK_EQ(ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, seq, err), tilde::proto::Ack::kId);
   CHECK_GT(fake_samd::row_programs(), 0U);
   CHECK_EQ(fake_samd::flash()[0], 0x44U);  // the record's magic, "DH"
   CHECK_EQ(fake_samd::flash()[1], 0x48U);
 
   config_set(rig, tilde::proto::param::kKp, 3, 999);
-  config_store(rig, tilde::proto::ConfigAction::LOAD);
+  seq = config_store(rig, tilde::proto::ConfigAction::LOAD);
   tilde::proto::ConfigGet g{};
   g.param = tilde::proto::param::kKp;
   g.index = 3;
-  rig.send(g);
+  const uint16_t get_seq = rig.send(g);
   rig.run_for_ms(20);
-  CHECK_EQ(last_ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, err), tilde::proto::Ack::kId);
+  CHECK_EQ(ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, seq, err), tilde::proto::Ack::kId);
   tilde::proto::ConfigValue v{};
   REQUIRE(last(rig.host(), v));
+  CHECK_EQ(v.request_seq, get_seq);
   CHECK_EQ(v.value, 1234);
 
   fake_samd::set_stuck_bit(0);  // the magic's first byte reads back 0x45
-  config_store(rig, tilde::proto::ConfigAction::SAVE);
+  seq = config_store(rig, tilde::proto::ConfigAction::SAVE);
   rig.run_for_ms(20);
-  CHECK_EQ(last_ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, err), tilde::proto::Nack::kId);
+  CHECK_EQ(ack_or_nack(rig.host(), tilde::proto::ConfigStore::kId, seq, err), tilde::proto::Nack::kId);
   CHECK_EQ(err, static_cast<uint8_t>(tilde::proto::Error::STORAGE));
 
   // FlashStorage's own verify says so too (config_save's read-back is a second net),

@@ -110,7 +110,7 @@ TEST_CASE("feather usb: unplugged mid-frame then replugged: the host gets whole 
   rig.run_for_ms(1000);
   Serial.replug(50000000ULL);  // bus reset, configured 50 ms later, the port opened
   rig.run_for_ms(1000);
-  rig.stats_get();
+  const uint16_t get_seq = rig.stats_get();
   rig.run_for_ms(50);
 
   CHECK_GT(count_returns(kMinusOne), 0U);  // write() said -1 while re-enumerating
@@ -125,6 +125,7 @@ TEST_CASE("feather usb: unplugged mid-frame then replugged: the host gets whole 
   Stats s{};
   uint16_t stats_seq = 0;
   REQUIRE(last_stats(after, s, stats_seq));
+  CHECK_EQ(s.request_seq, get_seq);
   CHECK_GT(s.tx_dropped, 0U);  // the queue dropped whole frames while nobody read
   CHECK_EQ(s.loop_overruns, 0U);
   gaps(after.frames);

@@ -231,6 +231,7 @@ TEST_CASE("board: host bytes given in pieces are all read, in order, 128 a pass"
     proto::Pong p{};
     if (got && f.id == proto::Pong::kId && proto::unpack(f.payload, f.len, p)) {
       CHECK(p.token == next);
+      CHECK(p.request_seq == static_cast<uint16_t>(next));  // PING k went out with seq k
       ++next;
     }
   }

@@ -3,8 +3,9 @@
 It is put together from the link's parts: the Connection (the port, its reader thread,
 reconnect supervision), Subscriptions (where each decoded message goes: the waiting
 request, the latest-state cache, callbacks, stream iterators), Requests (sequence
-numbers, timeouts, retries, NACK BUSY backoff) and LinkCounters (link_stats()). The
-handshake refuses a board built from another protocol schema (ProtocolMismatchError).
+numbers, each reply matched by the request_seq it names, timeouts, retries, NACK BUSY
+backoff) and LinkCounters (link_stats()). The handshake refuses a board built from
+another protocol schema (ProtocolMismatchError), also one whose INFO has another layout.
 
 Disconnects: when the port goes away (board unplugged, simulator killed) every
 blocked request and stream iterator raises DisconnectedError at once, and so does
@@ -28,8 +29,8 @@ from typing import Self, TypeVar
 
 import serial
 
-from ..errors import DisconnectedError, TildeError
-from ..protocol import DecodeCounters, Message, ParamSpec, StreamDecoder, check_info
+from ..errors import DeviceTimeoutError, DisconnectedError, TildeError
+from ..protocol import DecodeCounters, Message, ParamSpec, StreamDecoder, check_info, foreign_info
 from ..protocol import messages as m
 from .clock import ClockSync
 from .config_copy import save_copy
@@ -170,15 +171,7 @@ class Device:
     def _reconnect_handshake(self, port: Port) -> m.Info | None:
         if self.info is None:
             return None  # opened without a handshake: none on reconnect either
-        info = self._requests.request(
-            m.Hello(m.PROTOCOL_VERSION, m.SCHEMA_HASH),
-            lambda x: isinstance(x, m.Info),
-            timeout=self.timeout,
-            retries=self.retries,
-            busy_timeout=self.busy_timeout,
-            port=port,
-        )
-        assert isinstance(info, m.Info)
+        info = self._read_info(port)
         check_info(info)
         old = self.info
         if self.require_same_board and (old.board_kind != info.board_kind or old.board_uid != info.board_uid):
@@ -201,17 +194,18 @@ class Device:
     def request(
         self,
         msg: Message,
-        match: Callable[[Message], bool],
+        reply: type[M],
         *,
         timeout: float | None = None,
         retries: int | None = None,
-    ) -> Message:
-        """Sends `msg` and returns the first answer `match` accepts, or its ACK.
-        Raises NackError, DeviceTimeoutError or DisconnectedError. A NACK BUSY is
-        retried for up to `busy_timeout` seconds."""
+    ) -> M:
+        """Sends `msg` and returns its answer: the `reply` (INFO, PONG, CONFIG_VALUE, STATS;
+        m.Ack for a command) whose request_seq names it, never another request's, so several
+        requests of one kind may be in flight. Raises NackError, DeviceTimeoutError or
+        DisconnectedError. A NACK BUSY is retried for up to `busy_timeout` seconds."""
         return self._requests.request(
             msg,
-            match,
+            reply,
             timeout=self.timeout if timeout is None else timeout,
             retries=self.retries if retries is None else retries,
             busy_timeout=self.busy_timeout,
@@ -219,7 +213,7 @@ class Device:
 
     def command(self, msg: Message, *, timeout: float | None = None) -> None:
         """A request answered by ACK (or NACK)."""
-        self.request(msg, lambda _: False, timeout=timeout)
+        self.request(msg, m.Ack, timeout=timeout)
 
     # ---- statistics ------------------------------------------------------------
     def link_stats(self) -> LinkSnapshot:
@@ -232,19 +226,43 @@ class Device:
     # ---- common requests -------------------------------------------------------
     def hello(self) -> m.Info:
         """Handshake: INFO, checked against this SDK's protocol version and schema hash."""
-        info = self.request(m.Hello(m.PROTOCOL_VERSION, m.SCHEMA_HASH), lambda x: isinstance(x, m.Info))
-        assert isinstance(info, m.Info)
+        info = self.read_info()
         check_info(info)
         self.info = info
         return info
+
+    def read_info(self) -> m.Info:
+        """HELLO -> INFO, not checked: also the INFO of a board built from another schema."""
+        return self._read_info(None)
+
+    def _read_info(self, port: Port | None) -> m.Info:
+        with self._decode_lock:
+            self.decoder.take_rejected_info()  # one from before this HELLO says nothing
+        try:
+            return self._requests.request(
+                m.Hello(m.PROTOCOL_VERSION, m.SCHEMA_HASH),
+                m.Info,
+                timeout=self.timeout,
+                retries=self.retries,
+                busy_timeout=self.busy_timeout,
+                port=port,
+            )
+        except DeviceTimeoutError:
+            # An INFO of another length (another schema) was rejected by the decoder: read
+            # its hash from it, so the caller can refuse the board by name.
+            with self._decode_lock:
+                raw = self.decoder.take_rejected_info()
+            other = foreign_info(raw) if raw is not None else None
+            if other is None:
+                raise
+            return other
 
     def ping(self) -> tuple[float, m.Pong]:
         """One PING; returns the round trip in seconds and the PONG. Feeds clock sync."""
         token = random.getrandbits(32)
         t0 = time.monotonic()
-        pong = self.request(m.Ping(token, int(t0 * 1e6)), lambda x: isinstance(x, m.Pong) and x.token == token)
+        pong = self.request(m.Ping(token, int(t0 * 1e6)), m.Pong)
         t1 = time.monotonic()
-        assert isinstance(pong, m.Pong)
         self.clock.add(t0, t1, pong.mcu_rx_us)
         return t1 - t0, pong
 
@@ -255,12 +273,7 @@ class Device:
 
     def get_param(self, param: str | int, index: int = 0) -> int:
         spec = param_spec(param)
-        v = self.request(
-            m.ConfigGet(spec.id, index),
-            lambda x: isinstance(x, m.ConfigValue) and x.param == spec.id and x.index == index,
-        )
-        assert isinstance(v, m.ConfigValue)
-        return v.value
+        return self.request(m.ConfigGet(spec.id, index), m.ConfigValue).value
 
     def set_param(self, param: str | int, value: int, index: int = 0) -> int:
         """Writes a parameter after checking it against the schema; returns the value in force."""
@@ -271,12 +284,7 @@ class Device:
             raise ValueError(f"{spec.name} = {value} outside [{spec.min}, {spec.max}] {spec.unit}".rstrip())
         if spec.per_joint and not 0 <= index < m.N_JOINTS:
             raise ValueError(f"{spec.name} index {index} outside 0..{m.N_JOINTS - 1}")
-        v = self.request(
-            m.ConfigSet(spec.id, index, int(value)),
-            lambda x: isinstance(x, m.ConfigValue) and x.param == spec.id and x.index == index,
-        )
-        assert isinstance(v, m.ConfigValue)
-        return v.value
+        return self.request(m.ConfigSet(spec.id, index, int(value)), m.ConfigValue).value
 
     def store_config(self, action: m.ConfigAction = m.ConfigAction.SAVE, *, keep_copy: bool = True) -> None:
         """CONFIG_STORE. After a SAVE, a host-side copy of the configuration is kept too
@@ -293,9 +301,7 @@ class Device:
         self.command(m.SetMode(int(mode)))
 
     def stats(self, port: m.Port = m.Port.HOST) -> m.Stats:
-        s = self.request(m.StatsGet(int(port)), lambda x: isinstance(x, m.Stats) and x.port == int(port))
-        assert isinstance(s, m.Stats)
-        return s
+        return self.request(m.StatsGet(int(port)), m.Stats)
 
     def clear_faults(self, mask: int = 0xFFFF) -> None:
         self.command(m.FaultClear(mask))

@@ -1,20 +1,26 @@
-"""Requests: send with a fresh sequence number, wait for the answer (its ACK/NACK by id and
-seq, or the reply `match` accepts), time out and retry, and retry a NACK BUSY ("try again
-later": the DeltaHand says it to POSITION/TWIN for a few ms after boot) with a bounded backoff."""
+"""Requests: send with a fresh sequence number, wait for the answer (the reply of the type
+asked for, or ACK/NACK, that names the request's seq), time out and retry, and retry a NACK
+BUSY ("try again later": the DeltaHand says it to POSITION/TWIN for a few ms after boot) with
+a bounded backoff."""
 
 from __future__ import annotations
 
 import random
 import threading
 import time
-from collections.abc import Callable
+from typing import TypeVar
 
 from ..errors import DeviceTimeoutError, DisconnectedError, NackError
 from ..protocol import Message, encode
 from ..protocol import messages as m
 from .connection import Connection, Port
 from .stats import LinkCounters
-from .subscriptions import Pending, Subscriptions
+from .subscriptions import REPLIES, Pending, Subscriptions
+
+R = TypeVar("R", bound=Message)
+
+# What a request may wait for; a NACK always answers (and raises).
+_ANSWERS = REPLIES - {m.Nack}
 
 BUSY_FIRST_S = 0.002
 BUSY_MOST_S = 0.05
@@ -44,28 +50,34 @@ class Requests:
     def request(
         self,
         msg: Message,
-        match: Callable[[Message], bool],
+        reply: type[R],
         *,
         timeout: float,
         retries: int,
         busy_timeout: float,
         port: Port | None = None,
-    ) -> Message:
-        """The first answer `match` accepts, or the ACK; NackError, DeviceTimeoutError or
-        DisconnectedError otherwise. `port`: a port not yet up (the reconnect handshake)."""
+    ) -> R:
+        """The `reply` (a reply type, m.Ack for a command) that names this request; NackError,
+        DeviceTimeoutError or DisconnectedError otherwise. `port`: a port not yet up (the
+        reconnect handshake)."""
+        if reply not in _ANSWERS:
+            raise TypeError(f"{reply!r} answers no request; one of {', '.join(sorted(c.NAME for c in _ANSWERS))}")
+        seqs: tuple[int, ...] = ()
         attempts = 0
         timeouts = 0
         busy_deadline: float | None = None
         busy_delay = BUSY_FIRST_S
         while True:
-            w, c = self._send_one(msg, match, port)
+            w, c = self._send_one(msg, reply, seqs, port)
+            seqs = w.seqs
             attempts += 1
             w.event.wait(timeout)
             self._subs.forget(w)
+            if isinstance(w.result, reply):
+                return w.result
             if w.result is not None:
-                if not isinstance(w.result, m.Nack):
-                    return w.result
                 nack = w.result
+                assert isinstance(nack, m.Nack)
                 if nack.error == int(m.Error.BUSY) and busy_timeout > 0:
                     now = time.monotonic()
                     if busy_deadline is None:
@@ -86,10 +98,12 @@ class Requests:
                 raise DeviceTimeoutError(msg.NAME, timeout, timeouts)
             self._counters.add("request_retries")
 
-    def _send_one(self, msg: Message, match: Callable[[Message], bool], port: Port | None) -> tuple[Pending, Port]:
+    def _send_one(
+        self, msg: Message, reply: type[Message], seqs: tuple[int, ...], port: Port | None
+    ) -> tuple[Pending, Port]:
         c = self._conn.live() if port is None else port
         seq = self.next_seq()
-        w = Pending(match, msg.ID, seq)
+        w = Pending(reply, msg.ID, (*seqs, seq))
         self._subs.expect(w)
         try:
             self._conn.write(c, encode(msg, seq), 1)

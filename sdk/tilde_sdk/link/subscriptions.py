@@ -29,20 +29,31 @@ class Received:
     message: Message
 
 
-class Pending:
-    """A request waiting for its answer: its ACK/NACK (by id and seq) or what `match` accepts."""
+# Every reply names its request's seq in request_seq (ACK and NACK its id too, in request_id).
+REPLIES = frozenset(c for c in m.MESSAGES.values() if any(f.name == "request_seq" for f in c.FIELDS))
 
-    def __init__(self, match: Callable[[Message], bool], req_id: int, seq: int) -> None:
-        self.match = match
+
+class Pending:
+    """A request waiting for its answer: a reply of the type it expects (`reply`: ACK for a
+    command) or a NACK, whose request_seq is one of `seqs` (the seqs of its tries: a late
+    answer to an earlier try answers it too) and, for ACK and NACK, whose request_id is its
+    id. Never by content: two requests of one kind may be in flight."""
+
+    def __init__(self, reply: type[Message], req_id: int, seqs: tuple[int, ...]) -> None:
+        self.reply = reply
         self.req_id = req_id
-        self.seq = seq
+        self.seqs = seqs
         self.event = threading.Event()
         self.result: Message | None = None
         self.error: DisconnectedError | None = None
 
     def offer(self, msg: Message) -> bool:
-        answers = isinstance(msg, (m.Nack, m.Ack)) and msg.msg_id == self.req_id and msg.seq == self.seq
-        if not answers and not self.match(msg):
+        kind = type(msg)
+        if kind is not self.reply and kind is not m.Nack:
+            return False
+        if getattr(msg, "request_seq", None) not in self.seqs:
+            return False
+        if isinstance(msg, (m.Ack, m.Nack)) and msg.request_id != self.req_id:
             return False
         self.result = msg
         self.event.set()

@@ -13,7 +13,7 @@ from .framing import (
     encode,
     encode_payload,
 )
-from .handshake import ProtocolMismatchError, check_info
+from .handshake import ProtocolMismatchError, check_info, foreign_info
 from .messages import MESSAGES, PROTOCOL_VERSION, SCHEMA_HASH
 
 __all__ = [
@@ -35,5 +35,6 @@ __all__ = [
     "crc16",
     "encode",
     "encode_payload",
+    "foreign_info",
     "messages",
 ]

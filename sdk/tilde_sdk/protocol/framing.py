@@ -15,7 +15,7 @@ from typing import NamedTuple
 from cobs import cobs
 
 from .base import Message
-from .messages import CRC_SIZE, HEADER_SIZE, MAX_FRAME, MAX_PAYLOAD, MESSAGES, PROTOCOL_VERSION
+from .messages import CRC_SIZE, HEADER_SIZE, MAX_FRAME, MAX_PAYLOAD, MESSAGES, PROTOCOL_VERSION, Info
 
 CRC16_INIT = 0xFFFF
 CRC16_CHECK = 0x29B1  # crc16(b"123456789")
@@ -102,11 +102,14 @@ class StreamDecoder:
 
     Bytes after the last delimiter are kept (bounded) for the next call. Garbage
     costs at most the frame it corrupts: decoding resumes at the next 0x00.
+    `rejected_info`: the payload of the last INFO rejected for its length, a board of
+    another schema (the handshake reads its hash from it: handshake.foreign_info).
     """
 
     def __init__(self) -> None:
         self.counters = DecodeCounters()
         self.last_error: DecodeError | None = None
+        self.rejected_info: bytes | None = None
         self._pending = b""
         self._discarding = False
 
@@ -151,6 +154,8 @@ class StreamDecoder:
                 self._reject(DecodeError.UNKNOWN_ID)
                 continue
             if n - _MIN_FRAME != cls.PAYLOAD_SIZE:
+                if cls is Info:
+                    self.rejected_info = raw[4:-2]
                 self._reject(DecodeError.LENGTH)
                 continue
             c.frames += 1
@@ -161,6 +166,11 @@ class StreamDecoder:
             tail = b""
         self._pending = tail
         return out
+
+    def take_rejected_info(self) -> bytes | None:
+        """`rejected_info`, cleared."""
+        raw, self.rejected_info = self.rejected_info, None
+        return raw
 
     def _reject(self, err: DecodeError) -> None:
         self.last_error = err

@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x6CE6CF0B
+SCHEMA_HASH = 0xDFE5548F
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -181,8 +181,9 @@ class Hello(Message):
 
 @dataclass(slots=True)
 class Info(Message):
-    """INFO (0x02, d2h): Who the board is. Sent in answer to HELLO.
+    """INFO (0x02, d2h): Who the board is. Sent in answer to HELLO. request_seq to schema_hash keep their place in later schemas: a host reads the hash whatever the length of a board's INFO, and refuses another schema by name.
 
+    request_seq: seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)
     board_kind: enum BoardKind.
     fw_major:
     fw_minor:
@@ -198,9 +199,10 @@ class Info(Message):
     ID: ClassVar[int] = 0x02
     NAME: ClassVar[str] = "INFO"
     DIRS: ClassVar[tuple[str, ...]] = ('d2h',)
-    PAYLOAD_SIZE: ClassVar[int] = 32
-    STRUCT: ClassVar[struct.Struct] = struct.Struct("<BBBBBI16BIHB")
+    PAYLOAD_SIZE: ClassVar[int] = 34
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<HBBBBBI16BIHB")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
+        FieldSpec("request_seq", "u16", 1, "", None, None),
         FieldSpec("board_kind", "u8", 1, "", 'BoardKind', None),
         FieldSpec("fw_major", "u8", 1, "", None, None),
         FieldSpec("fw_minor", "u8", 1, "", None, None),
@@ -213,6 +215,7 @@ class Info(Message):
         FieldSpec("n_joints", "u8", 1, "", None, None),
     )
 
+    request_seq: int = 0
     board_kind: int = 0
     fw_major: int = 0
     fw_minor: int = 0
@@ -226,14 +229,14 @@ class Info(Message):
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.board_kind, self.fw_major, self.fw_minor, self.fw_patch, self.protocol_version, self.schema_hash, *self.board_uid, self.capabilities, self.status, self.n_joints)
+            return self.STRUCT.pack(self.request_seq, self.board_kind, self.fw_major, self.fw_minor, self.fw_patch, self.protocol_version, self.schema_hash, *self.board_uid, self.capabilities, self.status, self.n_joints)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
     @classmethod
     def unpack(cls, payload: bytes) -> Info:
         v = cls.STRUCT.unpack(payload)
-        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6:22], v[22], v[23], v[24])
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7:23], v[23], v[24], v[25])
 
 
 @dataclass(slots=True)
@@ -273,6 +276,7 @@ class Ping(Message):
 class Pong(Message):
     """PONG (0x04, d2h): Answer to PING, with the MCU clock at receipt and at send.
 
+    request_seq: seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)
     token:
     host_time_us: [us].
     mcu_rx_us: [us]. MCU clock when PING was decoded
@@ -282,15 +286,17 @@ class Pong(Message):
     ID: ClassVar[int] = 0x04
     NAME: ClassVar[str] = "PONG"
     DIRS: ClassVar[tuple[str, ...]] = ('d2h',)
-    PAYLOAD_SIZE: ClassVar[int] = 20
-    STRUCT: ClassVar[struct.Struct] = struct.Struct("<IQII")
+    PAYLOAD_SIZE: ClassVar[int] = 22
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<HIQII")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
+        FieldSpec("request_seq", "u16", 1, "", None, None),
         FieldSpec("token", "u32", 1, "", None, None),
         FieldSpec("host_time_us", "u64", 1, "us", None, None),
         FieldSpec("mcu_rx_us", "u32", 1, "us", None, None),
         FieldSpec("mcu_tx_us", "u32", 1, "us", None, None),
     )
 
+    request_seq: int = 0
     token: int = 0
     host_time_us: int = 0
     mcu_rx_us: int = 0
@@ -298,14 +304,14 @@ class Pong(Message):
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.token, self.host_time_us, self.mcu_rx_us, self.mcu_tx_us)
+            return self.STRUCT.pack(self.request_seq, self.token, self.host_time_us, self.mcu_rx_us, self.mcu_tx_us)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
     @classmethod
     def unpack(cls, payload: bytes) -> Pong:
         v = cls.STRUCT.unpack(payload)
-        return cls(v[0], v[1], v[2], v[3])
+        return cls(v[0], v[1], v[2], v[3], v[4])
 
 
 @dataclass(slots=True)
@@ -525,6 +531,7 @@ class ConfigSet(Message):
 class ConfigValue(Message):
     """CONFIG_VALUE (0x23, d2h): One parameter's value.
 
+    request_seq: seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)
     param:
     index:
     value:
@@ -533,28 +540,30 @@ class ConfigValue(Message):
     ID: ClassVar[int] = 0x23
     NAME: ClassVar[str] = "CONFIG_VALUE"
     DIRS: ClassVar[tuple[str, ...]] = ('d2h',)
-    PAYLOAD_SIZE: ClassVar[int] = 7
-    STRUCT: ClassVar[struct.Struct] = struct.Struct("<HBi")
+    PAYLOAD_SIZE: ClassVar[int] = 9
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<HHBi")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
+        FieldSpec("request_seq", "u16", 1, "", None, None),
         FieldSpec("param", "u16", 1, "", None, None),
         FieldSpec("index", "u8", 1, "", None, None),
         FieldSpec("value", "i32", 1, "", None, None),
     )
 
+    request_seq: int = 0
     param: int = 0
     index: int = 0
     value: int = 0
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.param, self.index, self.value)
+            return self.STRUCT.pack(self.request_seq, self.param, self.index, self.value)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
     @classmethod
     def unpack(cls, payload: bytes) -> ConfigValue:
         v = cls.STRUCT.unpack(payload)
-        return cls(v[0], v[1], v[2])
+        return cls(v[0], v[1], v[2], v[3])
 
 
 @dataclass(slots=True)
@@ -591,8 +600,8 @@ class ConfigStore(Message):
 class Ack(Message):
     """ACK (0x30, d2h): A request succeeded.
 
-    msg_id: id of the request
-    seq: seq of the request
+    request_id: id of the request
+    request_seq: seq of the request
     """
 
     ID: ClassVar[int] = 0x30
@@ -601,16 +610,16 @@ class Ack(Message):
     PAYLOAD_SIZE: ClassVar[int] = 3
     STRUCT: ClassVar[struct.Struct] = struct.Struct("<BH")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
-        FieldSpec("msg_id", "u8", 1, "", None, None),
-        FieldSpec("seq", "u16", 1, "", None, None),
+        FieldSpec("request_id", "u8", 1, "", None, None),
+        FieldSpec("request_seq", "u16", 1, "", None, None),
     )
 
-    msg_id: int = 0
-    seq: int = 0
+    request_id: int = 0
+    request_seq: int = 0
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.msg_id, self.seq)
+            return self.STRUCT.pack(self.request_id, self.request_seq)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
@@ -624,8 +633,8 @@ class Ack(Message):
 class Nack(Message):
     """NACK (0x31, d2h): A request failed, with a precise reason.
 
-    msg_id:
-    seq:
+    request_id: id of the request
+    request_seq: seq of the request
     error: enum Error.
     detail: the parameter id, field index or limit involved, else 0
     """
@@ -636,20 +645,20 @@ class Nack(Message):
     PAYLOAD_SIZE: ClassVar[int] = 6
     STRUCT: ClassVar[struct.Struct] = struct.Struct("<BHBH")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
-        FieldSpec("msg_id", "u8", 1, "", None, None),
-        FieldSpec("seq", "u16", 1, "", None, None),
+        FieldSpec("request_id", "u8", 1, "", None, None),
+        FieldSpec("request_seq", "u16", 1, "", None, None),
         FieldSpec("error", "u8", 1, "", 'Error', None),
         FieldSpec("detail", "u16", 1, "", None, None),
     )
 
-    msg_id: int = 0
-    seq: int = 0
+    request_id: int = 0
+    request_seq: int = 0
     error: int = 0
     detail: int = 0
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.msg_id, self.seq, self.error, self.detail)
+            return self.STRUCT.pack(self.request_id, self.request_seq, self.error, self.detail)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
@@ -693,6 +702,7 @@ class StatsGet(Message):
 class Stats(Message):
     """STATS (0x33, d2h): Link counters of one port, and loop timing.
 
+    request_seq: seq of the request this answers (HELLO / PING / CONFIG_GET or CONFIG_SET / STATS_GET)
     port: enum Port.
     uptime_us: [us].
     rx_bytes: [bytes].
@@ -717,9 +727,10 @@ class Stats(Message):
     ID: ClassVar[int] = 0x33
     NAME: ClassVar[str] = "STATS"
     DIRS: ClassVar[tuple[str, ...]] = ('d2h',)
-    PAYLOAD_SIZE: ClassVar[int] = 65
-    STRUCT: ClassVar[struct.Struct] = struct.Struct("<BIIIIIIIIIIIIIHHIHH")
+    PAYLOAD_SIZE: ClassVar[int] = 67
+    STRUCT: ClassVar[struct.Struct] = struct.Struct("<HBIIIIIIIIIIIIIHHIHH")
     FIELDS: ClassVar[tuple[FieldSpec, ...]] = (
+        FieldSpec("request_seq", "u16", 1, "", None, None),
         FieldSpec("port", "u8", 1, "", 'Port', None),
         FieldSpec("uptime_us", "u32", 1, "us", None, None),
         FieldSpec("rx_bytes", "u32", 1, "bytes", None, None),
@@ -741,6 +752,7 @@ class Stats(Message):
         FieldSpec("status", "u16", 1, "", None, 'Status'),
     )
 
+    request_seq: int = 0
     port: int = 0
     uptime_us: int = 0
     rx_bytes: int = 0
@@ -763,14 +775,14 @@ class Stats(Message):
 
     def pack(self) -> bytes:
         try:
-            return self.STRUCT.pack(self.port, self.uptime_us, self.rx_bytes, self.rx_frames, self.rx_lost, self.tx_frames, self.tx_dropped, self.err_short, self.err_too_long, self.err_cobs, self.err_crc, self.err_version, self.err_unknown_id, self.err_length, self.loop_hz, self.loop_jitter_us, self.loop_overruns, self.idle_permille, self.status)
+            return self.STRUCT.pack(self.request_seq, self.port, self.uptime_us, self.rx_bytes, self.rx_frames, self.rx_lost, self.tx_frames, self.tx_dropped, self.err_short, self.err_too_long, self.err_cobs, self.err_crc, self.err_version, self.err_unknown_id, self.err_length, self.loop_hz, self.loop_jitter_us, self.loop_overruns, self.idle_permille, self.status)
         except (struct.error, TypeError) as exc:
             raise self.field_error() from exc
 
     @classmethod
     def unpack(cls, payload: bytes) -> Stats:
         v = cls.STRUCT.unpack(payload)
-        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16], v[17], v[18])
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13], v[14], v[15], v[16], v[17], v[18], v[19])
 
 
 @dataclass(slots=True)

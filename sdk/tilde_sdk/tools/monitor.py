@@ -92,9 +92,7 @@ class BoardInfo:
 def read_info(spec: str, *, timeout: float = 0.5) -> BoardInfo:
     """HELLO -> INFO on the board `spec` names, reporting (not raising) a protocol mismatch."""
     with Device(resolve_board(spec).url, handshake=False, timeout=timeout) as dev:
-        info = dev.request(m.Hello(m.PROTOCOL_VERSION, m.SCHEMA_HASH), lambda x: isinstance(x, m.Info))
-        assert isinstance(info, m.Info)
-        return BoardInfo.from_info(dev.port_name, info)
+        return BoardInfo.from_info(dev.port_name, dev.read_info())
 
 
 def connect(spec: str, **kwargs: Any) -> DeltaHand | TeleHand:

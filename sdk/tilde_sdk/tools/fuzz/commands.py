@@ -60,8 +60,4 @@ class ValidCommands:
 def stats_once(dev: Device, timeout: float) -> m.Stats:
     """The host port's STATS, asked for once: the model needs each STATS_GET written once,
     never retried."""
-    s = dev.request(
-        m.StatsGet(int(m.Port.HOST)), lambda x: isinstance(x, m.Stats) and x.port == 0, timeout=timeout, retries=0
-    )
-    assert isinstance(s, m.Stats)
-    return s
+    return dev.request(m.StatsGet(int(m.Port.HOST)), m.Stats, timeout=timeout, retries=0)
