@@ -78,8 +78,10 @@ class Link:
             time.sleep(0.001)  # the pty hands bytes over asynchronously
 
     def request(self, msg: Message, want: Callable[[Message], bool]) -> Message:
+        """Sends `msg`; returns the reply `want` accepts that names it (its request_seq)."""
         self.send(msg)
-        return self.until(want)
+        seq = self.seq
+        return self.until(lambda x: want(x) and getattr(x, "request_seq", None) == seq)
 
 
 def host_link(hand: VirtualDeltaHand) -> Link:
