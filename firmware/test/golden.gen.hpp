@@ -10,7 +10,7 @@
 
 namespace golden {
 
-constexpr uint32_t kSchemaHash = 0x6CE6CF0BUL;
+constexpr uint32_t kSchemaHash = 0x93508BC2UL;
 constexpr uint16_t kCrcCheck = 0x29B1U;
 
 struct CobsVector {

@@ -109,6 +109,7 @@ class Board : public Services<LoadClears> {
   static BoardKind kind() { return BoardKind::DELTAHAND; }
   const services::Uid& uid() const { return uid_; }
   static uint32_t capabilities() { return 0x55U; }
+  static proto::Mode mode() { return proto::Mode::IDLE; }
   void apply_config() { ++applied; }
   void loop_stats(Stats& s) const { s.loop_hz = 321; }
   bool request(const FrameView& f, uint32_t now_us) {

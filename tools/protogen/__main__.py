@@ -7,7 +7,7 @@ import difflib
 import sys
 from pathlib import Path
 
-from . import render_cpp, render_docs, render_golden, render_py
+from . import render_behaviour, render_cpp, render_docs, render_golden, render_py
 from .schema import SchemaError, load
 
 REPO = Path(__file__).resolve().parents[2]
@@ -21,6 +21,7 @@ def outputs(root: Path, golden: bool = True) -> dict[Path, str]:
         root / "firmware/common/protocol/messages.gen.hpp": render_cpp.render_messages(s),
         root / "firmware/common/protocol/reflect.gen.hpp": render_cpp.render_reflect(s),
         root / "sdk/tilde_sdk/protocol/messages.py": render_py.render_messages(s),
+        root / "sdk/tilde_sdk/protocol/behaviour.py": render_behaviour.render_py(s),
         root / "docs/protocol.md": render_docs.render(s),
     }
     golden_json = root / "protocol" / "golden.json"

@@ -143,6 +143,13 @@ def render_messages(s: Schema) -> str:
     return "\n".join(o)
 
 
+def _mode_bits(s: Schema, modes: tuple[str, ...]) -> str:
+    values = {v.name: v.value for v in s.enum("Mode").values}
+    if not modes:
+        return "0xFFU"
+    return f"0x{sum(1 << values[m] for m in modes):02X}U"
+
+
 def _params(s: Schema) -> list[str]:
     o = ["// CONFIG parameters: ids, limits and defaults (one definition, shared with the SDK).", "namespace param {"]
     o += [f"constexpr uint16_t {_kcamel(p.name)} = {p.id};" for p in s.params]
@@ -159,6 +166,7 @@ def _params(s: Schema) -> list[str]:
         "  bool read_only;",
         "  int32_t min;",
         "  int32_t max;",
+        "  uint8_t write_modes;  // bit (1 << Mode) per mode a CONFIG_SET may write it in",
         "};",
         "",
         "// Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.",
@@ -170,7 +178,8 @@ def _params(s: Schema) -> list[str]:
         o.append(f"    case param::{_kcamel(p.name)}:")
         o.append(
             f"      out = ParamInfo{{param::{_kcamel(p.name)}, static_cast<uint8_t>({bits}), "
-            f"{str(p.per_joint).lower()}, {str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};"
+            f"{str(p.per_joint).lower()}, {str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}, "
+            f"{_mode_bits(s, p.write_modes)}}};"
         )
         o.append("      return true;")
     o += [

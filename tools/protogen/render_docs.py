@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from .render_behaviour import render_doc as render_behaviour
 from .schema import CRC_SIZE, HEADER_SIZE, SCALARS, Schema
 
 
@@ -35,14 +36,13 @@ def render(s: Schema) -> str:
         "",
         f"- Largest decoded frame: {s.max_frame} bytes; largest encoded frame: {s.max_encoded} bytes "
         "plus the delimiter.",
-        "- A receiver rejects, and counts separately: frames shorter than header + CRC (`short`), longer than "
-        "the maximum (`too_long`, rejected whole, never truncated), malformed COBS (`cobs`), a bad CRC (`crc`), "
-        "another protocol version (`version`), an id this schema lacks (`unknown_id`), a payload length that "
-        "does not match the id (`length`). Empty frames (two delimiters in a row) are ignored, so a sender may "
-        "prefix 0x00 to resynchronise. The counters are readable with STATS_GET.",
+        "- A frame the decoder rejects is counted and never answered: the checks, their order and their counters "
+        "are in [Decoder](#decoder); how each request is answered in each mode is in [Behaviour](#behaviour).",
+        "- A frame worked byte by byte (header, payload, CRC low byte first, COBS, delimiter), and a client "
+        "written from this page alone: [client.md](client.md).",
         f"- The twin link (TeleHand UART1 to DeltaHand Serial1) runs at {s.twin_baud} baud, 8N1.",
-        "- The handshake is HELLO -> INFO. The SDK refuses to talk to a board whose protocol version or schema "
-        "hash differs from its own and names both.",
+        "- The handshake is HELLO -> INFO (see [Link rules](#link-rules)). The SDK refuses to talk to a board "
+        "whose protocol version or schema hash differs from its own and names both.",
         "",
         "## Messages",
         "",
@@ -86,18 +86,24 @@ def render(s: Schema) -> str:
     o += [
         "## Parameters",
         "",
-        "Read with CONFIG_GET, written with CONFIG_SET (values are i32 in the unit shown).",
+        "Read with CONFIG_GET, written with CONFIG_SET (values are i32 in the unit shown). *Written in*: the "
+        "modes a CONFIG_SET may write it in (else NACK BAD_MODE); *limited by*: the parameters a value is checked "
+        "against after the range (NACK OUT_OF_RANGE, detail the limiting parameter). No parameter is read-only "
+        "in this version; another board's parameter gets NACK UNKNOWN_PARAM.",
         "",
-        "| id | name | boards | per joint | min | max | default | unit | notes |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| id | name | boards | per joint | min | max | default | unit | written in | limited by | notes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in s.params:
         d = ", ".join(str(v) for v in p.default)
         ro = "read only. " if p.read_only else ""
         o.append(
             f"| {p.id} | {p.name} | {', '.join(p.boards)} | {'yes' if p.per_joint else 'no'} | {p.min} | {p.max} "
-            f"| {d} | {p.unit} | {ro}{p.doc} |"
+            f"| {d} | {p.unit} | {', '.join(p.write_modes) or 'any mode'} | {', '.join(p.limited_by)} "
+            f"| {ro}{'values ' + ', '.join(map(str, p.values)) + '. ' if p.values else ''}{p.doc} |"
         )
     o.append("")
+    if s.behaviour is not None:
+        o += render_behaviour(s)
     _ = CRC_SIZE
     return "\n".join(o)

@@ -106,7 +106,8 @@ def render_messages(s: Schema) -> str:
         default = p.default if len(p.default) > 1 else p.default[0]
         o.append(
             f'    {p.id}: ParamSpec("{p.name}", {p.id}, {tuple(p.boards)!r}, {p.per_joint}, {p.min}, {p.max}, '
-            f'{default!r}, "{p.unit}", {p.read_only}, {p.doc!r}),'
+            f'{default!r}, "{p.unit}", {p.read_only}, {p.doc!r}, {p.write_modes!r}, {p.limited_by!r}, '
+            f"{p.values!r}),"
         )
     o += ["}", ""]
     o += ["ENUMS: dict[str, type[enum.IntEnum]] = {" + ", ".join(f'"{e.name}": {e.name}' for e in s.enums) + "}", ""]

@@ -10,6 +10,8 @@ from typing import Any
 
 import yaml
 
+from .behaviour import Behaviour, BehaviourError, load_behaviour
+
 # name -> (size in bytes, C++ type, struct format char, signed)
 SCALARS: dict[str, tuple[int, str, str, bool]] = {
     "u8": (1, "uint8_t", "B", False),
@@ -112,6 +114,9 @@ class Param:
     unit: str
     read_only: bool
     doc: str
+    write_modes: tuple[str, ...] = ()  # modes a CONFIG_SET may write it in; () = every mode
+    limited_by: tuple[str, ...] = ()  # parameters its value is checked against
+    values: tuple[int, ...] = ()  # the only values allowed in the range; () = any
 
 
 @dataclass
@@ -127,6 +132,7 @@ class Schema:
     messages: list[Message] = field(default_factory=list)
     params: list[Param] = field(default_factory=list)
     n_joints: int = 12
+    behaviour: Behaviour | None = None
 
     @property
     def max_frame(self) -> int:
@@ -155,8 +161,10 @@ class Schema:
             ],
             "params": [
                 (p.name, p.id, list(p.boards), p.per_joint, p.min, p.max, list(p.default), p.unit, p.read_only)
+                + ((list(p.write_modes), list(p.limited_by), list(p.values)) if self.behaviour else ())
                 for p in self.params
             ],
+            **({"behaviour": self.behaviour.canonical()} if self.behaviour else {}),
         }
 
     @property
@@ -282,6 +290,9 @@ def load(path: Path) -> Schema:
             str(p.get("unit", "")),
             bool(p.get("read_only", False)),
             str(p.get("doc", "")),
+            tuple(str(m) for m in p.get("write_modes", [])),
+            tuple(str(x) for x in p.get("limited_by", [])),
+            tuple(int(v) for v in p.get("values", [])),
         )
         if not set(param.boards) <= BOARDS:
             raise SchemaError(f"{where}: boards must be a subset of {sorted(BOARDS)}")
@@ -295,6 +306,20 @@ def load(path: Path) -> Schema:
         s.params.append(param)
     _unique([p.name for p in s.params], "params")
     _unique([p.id for p in s.params], "param ids")
+    modes = {v.name for v in s.enum("Mode").values}
+    names = {p.name for p in s.params}
+    for p in s.params:
+        if not set(p.write_modes) <= modes:
+            raise SchemaError(f"param {p.name}: write_modes {sorted(set(p.write_modes) - modes)} are not Mode values")
+        if not set(p.limited_by) <= names:
+            raise SchemaError(f"param {p.name}: limited_by {sorted(set(p.limited_by) - names)} are not parameters")
+        if any(not p.min <= v <= p.max for v in p.values):
+            raise SchemaError(f"param {p.name}: values outside [{p.min}, {p.max}]")
+    if "behaviour" in raw:
+        try:
+            s.behaviour = load_behaviour(raw["behaviour"], s)
+        except BehaviourError as exc:
+            raise SchemaError(str(exc)) from exc
     return s
 
 

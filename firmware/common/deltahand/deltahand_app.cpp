@@ -243,16 +243,6 @@ void App::send_faults(uint32_t now_us) {
 
 // ---- the requests that are the DeltaHand's own ------------------------------------
 
-namespace {
-
-// Parameters that change what a position or a target means, or the loop's rate:
-// written only while the motors are off, so no commanded target ever leaves its limits.
-bool idle_only(uint16_t id) {
-  return id == proto::param::kTargetMinUm || id == proto::param::kTargetMaxUm || id == proto::param::kPosScale ||
-         id == proto::param::kPosOffsetUm || id == proto::param::kControlHz || id == proto::param::kI2cKhz;
-}
-
-}  // namespace
 
 void App::frame(const FrameView& f, Port port, uint32_t now_us) {
   if (f.id == proto::SetTargets::kId) {
@@ -295,9 +285,6 @@ bool App::request(const FrameView& f, uint32_t now_us) {
   return true;
 }
 
-Error App::config_gate(uint16_t param) const {
-  return idle_only(param) && controller_.mode() != Mode::IDLE ? Error::BAD_MODE : Error::NONE;
-}
 
 Error App::config_effect(uint16_t param, uint32_t now_us) {
   if (param != proto::param::kTwinEnable) {

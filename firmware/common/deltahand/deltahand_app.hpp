@@ -90,7 +90,7 @@ class App : public Services {
   void loop_stats(proto::Stats& s);
   void frame(const proto::FrameView& f, proto::Port port, uint32_t now_us);
   bool request(const proto::FrameView& f, uint32_t now_us);
-  proto::Error config_gate(uint16_t param) const;
+  proto::Mode mode() const { return controller_.mode(); }
   proto::Error config_effect(uint16_t param, uint32_t now_us);
   proto::Error store_gate(uint8_t action, uint16_t& detail) const;
   void faults_cleared(uint16_t mask);

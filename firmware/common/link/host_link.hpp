@@ -130,7 +130,7 @@ class HostLink {
     int32_t value = 0;
     const proto::Error e = get(g.param, g.index, value);
     if (e != proto::Error::NONE) {
-      nack(f, e, g.param);
+      nack(f, e, e == proto::Error::BAD_INDEX ? g.index : g.param);  // as CONFIG_SET names them
     } else {
       config_value(g.param, g.index, value);
     }

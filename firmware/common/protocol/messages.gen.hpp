@@ -11,7 +11,7 @@ namespace tilde {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x6CE6CF0BUL;
+constexpr uint32_t kSchemaHash = 0x93508BC2UL;
 constexpr size_t kHeaderSize = 4;
 constexpr size_t kCrcSize = 2;
 constexpr size_t kMaxPayload = 120;
@@ -342,7 +342,7 @@ inline bool unpack(const uint8_t* p, size_t len, SetTargets& m) {
   return true;
 }
 
-// JOINT_STATE (0x11, d2h): The DeltaHand's measured state, streamed at stream_hz.
+// JOINT_STATE (0x11, d2h): The DeltaHand's measured state, streamed on the host port at STATE_HZ (see Behaviour, Streams).
 struct JointState {
   static constexpr uint8_t kId = 0x11;
   static constexpr size_t kPayloadSize = 79;
@@ -405,7 +405,7 @@ inline bool unpack(const uint8_t* p, size_t len, JointState& m) {
   return true;
 }
 
-// SLIDERS (0x12, d2h): The TeleHand's sliders, streamed at stream_hz.
+// SLIDERS (0x12, d2h): The TeleHand's sliders, streamed on the host port at SLIDERS_HZ (SLIDERS_TWIN_HZ while twin forwarding is on).
 struct Sliders {
   static constexpr uint8_t kId = 0x12;
   static constexpr size_t kPayloadSize = 54;
@@ -801,112 +801,113 @@ struct ParamInfo {
   bool read_only;
   int32_t min;
   int32_t max;
+  uint8_t write_modes;  // bit (1 << Mode) per mode a CONFIG_SET may write it in
 };
 
 // Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.
 inline bool param_info(uint16_t id, ParamInfo& out) {
   switch (id) {
     case param::kStateHz:
-      out = ParamInfo{param::kStateHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1000)};
+      out = ParamInfo{param::kStateHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1000), 0xFFU};
       return true;
     case param::kControlHz:
-      out = ParamInfo{param::kControlHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(20), INT32_C(500)};
+      out = ParamInfo{param::kControlHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(20), INT32_C(500), 0x01U};
       return true;
     case param::kI2cKhz:
-      out = ParamInfo{param::kI2cKhz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(400)};
+      out = ParamInfo{param::kI2cKhz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(400), 0x01U};
       return true;
     case param::kSlidersHz:
-      out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
+      out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500), 0xFFU};
       return true;
     case param::kSlidersTwinHz:
-      out = ParamInfo{param::kSlidersTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
+      out = ParamInfo{param::kSlidersTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500), 0xFFU};
       return true;
     case param::kTwinEnable:
-      out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1)};
+      out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1), 0xFFU};
       return true;
     case param::kTwinHz:
-      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(2500)};
+      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(2500), 0xFFU};
       return true;
     case param::kHostBaud:
-      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(9600), INT32_C(2000000)};
+      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(9600), INT32_C(2000000), 0xFFU};
       return true;
     case param::kKp:
-      out = ParamInfo{param::kKp, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
+      out = ParamInfo{param::kKp, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000), 0xFFU};
       return true;
     case param::kKi:
-      out = ParamInfo{param::kKi, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
+      out = ParamInfo{param::kKi, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000), 0xFFU};
       return true;
     case param::kKd:
-      out = ParamInfo{param::kKd, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
+      out = ParamInfo{param::kKd, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000), 0xFFU};
       return true;
     case param::kDeadbandUm:
-      out = ParamInfo{param::kDeadbandUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(2000)};
+      out = ParamInfo{param::kDeadbandUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(2000), 0xFFU};
       return true;
     case param::kMaxEffort:
-      out = ParamInfo{param::kMaxEffort, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
+      out = ParamInfo{param::kMaxEffort, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000), 0xFFU};
       return true;
     case param::kTargetMinUm:
-      out = ParamInfo{param::kTargetMinUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
+      out = ParamInfo{param::kTargetMinUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000), 0x01U};
       return true;
     case param::kTargetMaxUm:
-      out = ParamInfo{param::kTargetMaxUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
+      out = ParamInfo{param::kTargetMaxUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000), 0x01U};
       return true;
     case param::kSlewUmPerS:
-      out = ParamInfo{param::kSlewUmPerS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(200000)};
+      out = ParamInfo{param::kSlewUmPerS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(200000), 0xFFU};
       return true;
     case param::kWatchdogMs:
-      out = ParamInfo{param::kWatchdogMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
+      out = ParamInfo{param::kWatchdogMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000), 0xFFU};
       return true;
     case param::kWatchdogAction:
-      out = ParamInfo{param::kWatchdogAction, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1)};
+      out = ParamInfo{param::kWatchdogAction, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1), 0xFFU};
       return true;
     case param::kStallMs:
-      out = ParamInfo{param::kStallMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
+      out = ParamInfo{param::kStallMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000), 0xFFU};
       return true;
     case param::kStallEffort:
-      out = ParamInfo{param::kStallEffort, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(1000)};
+      out = ParamInfo{param::kStallEffort, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(1000), 0xFFU};
       return true;
     case param::kStallMotionUm:
-      out = ParamInfo{param::kStallMotionUm, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(5000)};
+      out = ParamInfo{param::kStallMotionUm, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(5000), 0xFFU};
       return true;
     case param::kKff:
-      out = ParamInfo{param::kKff, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
+      out = ParamInfo{param::kKff, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000), 0xFFU};
       return true;
     case param::kPosScale:
-      out = ParamInfo{param::kPosScale, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(1000), INT32_C(50000)};
+      out = ParamInfo{param::kPosScale, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(1000), INT32_C(50000), 0x01U};
       return true;
     case param::kPosOffsetUm:
-      out = ParamInfo{param::kPosOffsetUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(-20000), INT32_C(20000)};
+      out = ParamInfo{param::kPosOffsetUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(-20000), INT32_C(20000), 0x01U};
       return true;
     case param::kCalRawMin:
-      out = ParamInfo{param::kCalRawMin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
+      out = ParamInfo{param::kCalRawMin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023), 0xFFU};
       return true;
     case param::kCalRawMax:
-      out = ParamInfo{param::kCalRawMax, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
+      out = ParamInfo{param::kCalRawMax, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023), 0xFFU};
       return true;
     case param::kCalInvert:
-      out = ParamInfo{param::kCalInvert, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1)};
+      out = ParamInfo{param::kCalInvert, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1), 0xFFU};
       return true;
     case param::kCalJointMap:
-      out = ParamInfo{param::kCalJointMap, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(11)};
+      out = ParamInfo{param::kCalJointMap, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(11), 0xFFU};
       return true;
     case param::kFilterCutoffHz:
-      out = ParamInfo{param::kFilterCutoffHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(500)};
+      out = ParamInfo{param::kFilterCutoffHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(500), 0xFFU};
       return true;
     case param::kDeadbandCounts:
-      out = ParamInfo{param::kDeadbandCounts, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16)};
+      out = ParamInfo{param::kDeadbandCounts, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16), 0xFFU};
       return true;
     case param::kScanHz:
-      out = ParamInfo{param::kScanHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(100), INT32_C(2500)};
+      out = ParamInfo{param::kScanHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(100), INT32_C(2500), 0xFFU};
       return true;
     case param::kOversample:
-      out = ParamInfo{param::kOversample, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(1), INT32_C(4)};
+      out = ParamInfo{param::kOversample, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(1), INT32_C(4), 0xFFU};
       return true;
     case param::kAdcClockKhz:
-      out = ParamInfo{param::kAdcClockKhz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(125), INT32_C(1000)};
+      out = ParamInfo{param::kAdcClockKhz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(125), INT32_C(1000), 0xFFU};
       return true;
     case param::kSliderPin:
-      out = ParamInfo{param::kSliderPin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(15)};
+      out = ParamInfo{param::kSliderPin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(15), 0xFFU};
       return true;
     default:
       return false;

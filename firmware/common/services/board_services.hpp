@@ -10,6 +10,7 @@
 //
 //   proto::BoardKind kind() const; const Uid& uid() const;         INFO
 //   uint32_t capabilities() const; uint16_t status() const;        INFO and STATS
+//   proto::Mode mode() const;                                      the schema's write_modes
 //   void apply_config();                                           the config changed
 //   void loop_stats(proto::Stats& s);                              STATS' loop figures
 //
@@ -18,7 +19,7 @@
 //   void frame(f, port, now_us);        every decoded frame; default: the host's are
 //                                       requests (serve()), the twin's only counted
 //   bool request(f, now_us);            a request of its own (SET_MODE); false: unknown
-//   proto::Error config_gate(param);    may CONFIG_SET write it now (NACK detail: param)
+//   proto::Error config_gate(param);    may CONFIG_SET write it now, past write_modes (NACK detail: param)
 //   proto::Error config_effect(param, now_us);  after a write took (NACK detail: param)
 //   proto::Error store_gate(action, detail);    may CONFIG_STORE do it now
 //   void faults_cleared(mask);          FAULT_CLEAR's own part
@@ -35,6 +36,7 @@
 #include "link/host_link.hpp"
 #include "protocol/frame.hpp"
 #include "protocol/messages.gen.hpp"
+#include "protocol/param_check.hpp"
 #include "storage/storage.hpp"
 
 namespace tilde {
@@ -187,7 +189,8 @@ class BoardServices {
     if (!host_.take(f, s)) {
       return;
     }
-    const proto::Error gate = app().config_gate(s.param);
+    const proto::Error gate =
+        proto::param_mode_ok(s.param, app().mode()) ? app().config_gate(s.param) : proto::Error::BAD_MODE;
     if (gate != proto::Error::NONE) {
       host_.nack(f, gate, s.param);
       return;

@@ -73,6 +73,8 @@ class App : public Services {
   static proto::BoardKind kind() { return proto::BoardKind::TELEHAND; }
   const services::Uid& uid() const { return uid_; }
   uint32_t capabilities() const;
+  // The TeleHand reports IDLE, or TWIN while forwarding.
+  proto::Mode mode() const { return config_.twin_enable != 0U ? proto::Mode::TWIN : proto::Mode::IDLE; }
   void apply_config();
   void loop_stats(proto::Stats& s) const;
   bool request(const proto::FrameView& f, uint32_t now_us);

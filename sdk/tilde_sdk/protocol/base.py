@@ -58,9 +58,37 @@ class ParamSpec:
     unit: str
     read_only: bool
     doc: str
+    write_modes: tuple[str, ...] = ()  # modes a CONFIG_SET may write it in; () = every mode
+    limited_by: tuple[str, ...] = ()  # parameters its value is checked against
+    values: tuple[int, ...] = ()  # the only values allowed in the range; () = any
 
     def default_for(self, index: int) -> int:
         return self.default[index] if isinstance(self.default, tuple) else self.default
+
+
+@dataclass(frozen=True, slots=True)
+class DecoderRule:
+    """One of the decoder's checks: its name, the STATS counter it raises (None: none), what it means."""
+
+    check: str
+    counter: str | None
+    doc: str
+
+
+@dataclass(frozen=True, slots=True)
+class BehaviourRule:
+    """What a board answers one request in one mode (protocol/tilde.yaml, behaviour.requests)."""
+
+    board: str
+    mode: str
+    request: str
+    send: tuple[tuple[str, int], ...]  # the fields that matter; the rest 0
+    reply: str  # a message name, or "none"
+    error: str | None  # a NACK's Error name
+    detail: int | str | None  # a NACK's detail: a number, or "=field" (the value sent in it)
+    then: str | None  # the mode after, None: unchanged
+    after: tuple[tuple[str, tuple[tuple[str, int], ...]], ...]  # requests sent first, in the mode
+    fresh: bool  # needs a board with nothing stored
 
 
 class Message:

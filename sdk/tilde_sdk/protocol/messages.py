@@ -10,7 +10,7 @@ from typing import ClassVar
 from .base import FieldSpec, Message, ParamSpec
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x6CE6CF0B
+SCHEMA_HASH = 0x93508BC2
 HEADER_SIZE = 4
 CRC_SIZE = 2
 MAX_PAYLOAD = 120
@@ -43,17 +43,17 @@ class Error(enum.IntEnum):
     """NACK error codes."""
 
     NONE = 0
-    UNKNOWN_MESSAGE = 1  # the board does not handle this message id
-    BAD_LENGTH = 2  # payload length does not match the message
-    UNKNOWN_PARAM = 3  # no such CONFIG parameter on this board
-    BAD_INDEX = 4  # parameter index out of range
-    OUT_OF_RANGE = 5  # value outside the parameter's limits
-    READ_ONLY = 6  # parameter cannot be written
-    BAD_MODE = 7  # not allowed in the current mode
-    FAULT_ACTIVE = 8  # a latched fault must be cleared first
-    STORAGE = 9  # EEPROM/flash write or verify failed
-    BUSY = 10  # try again later
-    BAD_VALUE = 11  # a field holds a value its enum does not define
+    UNKNOWN_MESSAGE = 1  # the board does not serve this id (it is in the schema: ids outside it are decoder rejections). detail: the id
+    BAD_LENGTH = 2  # reserved, never sent: a payload length wrong for its id is a decoder rejection (counted in err_length, no reply)
+    UNKNOWN_PARAM = 3  # no such CONFIG parameter on this board (another board's included). detail: the parameter id
+    BAD_INDEX = 4  # the index does not fit the parameter (0 only, or 0-11 per joint). detail: the index
+    OUT_OF_RANGE = 5  # value outside the parameter's limits. detail: the parameter, or the parameter it is limited by
+    READ_ONLY = 6  # parameter cannot be written (no parameter is read-only in this version)
+    BAD_MODE = 7  # not allowed in the current mode. detail: the parameter (CONFIG_SET), the mode asked for (SET_MODE) or the action (CONFIG_STORE)
+    FAULT_ACTIVE = 8  # a latched fault must be cleared first (SET_MODE IDLE out of ESTOP). detail: the mode asked for
+    STORAGE = 9  # EEPROM/flash write or verify failed, or LOAD found no valid record. detail: 0
+    BUSY = 10  # try again later (SET_MODE POSITION/TWIN before the first control step). detail: the mode asked for
+    BAD_VALUE = 11  # a field holds a value its enum does not define (detail: that value), or a parameter value outside its allowed values, or a TeleHand joint map that is not a permutation (detail: the parameter)
 
 
 class FaultCode(enum.IntEnum):
@@ -312,7 +312,7 @@ class Pong(Message):
 class SetTargets(Message):
     """SET_TARGETS (0x10, h2d/t2d): Twelve joint targets. From the host in POSITION mode; from the TeleHand on the twin UART in TWIN mode. The DeltaHand clamps them to its limits and slew rate.
 
-    target_um: [um], 12 values. actuator positions, 0 to 20000 over the stroke
+    target_um: [um], 12 values. actuator positions, 0 to 20000 over the stroke, joint order; clamped, never refused
     """
 
     ID: ClassVar[int] = 0x10
@@ -340,11 +340,11 @@ class SetTargets(Message):
 
 @dataclass(slots=True)
 class JointState(Message):
-    """JOINT_STATE (0x11, d2h): The DeltaHand's measured state, streamed at stream_hz.
+    """JOINT_STATE (0x11, d2h): The DeltaHand's measured state, streamed on the host port at STATE_HZ (see Behaviour, Streams).
 
     mcu_time_us: [us].
     position_um: [um], 12 values.
-    target_um: [um], 12 values. target after limits and slew
+    target_um: [um], 12 values. the commanded target after limits and slew; in IDLE and ESTOP nothing is driven and it holds the last commanded target (TARGET_MIN_UM after boot), not the position
     effort: [permille], 12 values. signed motor command, -1000 to 1000 of full PWM
     mode: enum Mode.
     fault_flags: bit (1 << FaultCode) per latched fault
@@ -385,7 +385,7 @@ class JointState(Message):
 
 @dataclass(slots=True)
 class Sliders(Message):
-    """SLIDERS (0x12, d2h): The TeleHand's sliders, streamed at stream_hz.
+    """SLIDERS (0x12, d2h): The TeleHand's sliders, streamed on the host port at SLIDERS_HZ (SLIDERS_TWIN_HZ while twin forwarding is on).
 
     mcu_time_us: [us]. time of the scan these values come from
     raw: [counts], 12 values. filtered ADC counts, slider order
@@ -867,40 +867,40 @@ MESSAGES: dict[int, type[Message]] = {
 }
 
 PARAMS: dict[int, ParamSpec] = {
-    1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 250, "Hz", False, 'JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream'),
-    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers, the motor boards' health check) must fit its period by the bus-time model"),
-    22: ParamSpec("I2C_KHZ", 22, ('deltahand',), False, 100, 400, 400, "kHz", False, 'I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)'),
-    5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream'),
-    6: ParamSpec("SLIDERS_TWIN_HZ", 6, ('telehand',), False, 0, 2500, 500, "Hz", False, 'SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ'),
-    2: ParamSpec("TWIN_ENABLE", 2, ('deltahand', 'telehand'), False, 0, 1, 0, "", False, 'TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)'),
-    3: ParamSpec("TWIN_HZ", 3, ('telehand',), False, 10, 2500, 1000, "Hz", False, 'twin forwarding rate, at most SCAN_HZ'),
-    4: ParamSpec("HOST_BAUD", 4, ('telehand',), False, 9600, 2000000, 1000000, "baud", False, 'host link (UART0) baud rate; stored with CONFIG_STORE SAVE and applied at the next reset'),
-    10: ParamSpec("KP", 10, ('deltahand',), True, 0, 100000, 3000, "permille/mm", False, "proportional gain (tuned on the virtual DeltaHand's plant; the reference used 400)"),
-    11: ParamSpec("KI", 11, ('deltahand',), True, 0, 100000, 2000, "permille/(mm*s)", False, 'integral gain'),
-    12: ParamSpec("KD", 12, ('deltahand',), True, 0, 100000, 0, "permille*s/mm/1000", False, 'derivative gain (on measurement)'),
-    13: ParamSpec("DEADBAND_UM", 13, ('deltahand',), True, 0, 2000, 20, "um", False, 'position error below which the output is zero'),
-    14: ParamSpec("MAX_EFFORT", 14, ('deltahand',), True, 0, 1000, 1000, "permille", False, 'output limit'),
-    15: ParamSpec("TARGET_MIN_UM", 15, ('deltahand',), True, 0, 20000, 1000, "um", False, 'lowest allowed target'),
-    16: ParamSpec("TARGET_MAX_UM", 16, ('deltahand',), True, 0, 20000, 19000, "um", False, 'highest allowed target'),
-    17: ParamSpec("SLEW_UM_PER_S", 17, ('deltahand',), False, 100, 200000, 50000, "um/s", False, 'target slew-rate limit'),
-    18: ParamSpec("WATCHDOG_MS", 18, ('deltahand',), False, 10, 10000, 200, "ms", False, 'command watchdog time'),
-    19: ParamSpec("WATCHDOG_ACTION", 19, ('deltahand',), False, 0, 1, 0, "", False, '0 = hold position, 1 = stop motors'),
-    20: ParamSpec("STALL_MS", 20, ('deltahand',), False, 10, 10000, 500, "ms", False, 'saturated effort without motion for this long is a stall'),
-    23: ParamSpec("STALL_EFFORT", 23, ('deltahand',), False, 100, 1000, 900, "permille", False, 'effort (or MAX_EFFORT, if lower) at or above which a joint counts as saturated'),
-    24: ParamSpec("STALL_MOTION_UM", 24, ('deltahand',), False, 10, 5000, 200, "um", False, 'a saturated joint that moves less than this in STALL_MS is stalled'),
-    25: ParamSpec("KFF", 25, ('deltahand',), True, 0, 1000, 40, "permille/(mm/s)", False, "feed-forward of the target's velocity (after slew); about 1000 / the actuator's no-load speed in mm/s"),
-    26: ParamSpec("POS_SCALE", 26, ('deltahand',), True, 1000, 50000, 12000, "um/1000 counts", False, "potentiometer scale; the reference's counts x 0.003 x 0.02 / 5 m is 12000"),
-    27: ParamSpec("POS_OFFSET_UM", 27, ('deltahand',), True, -20000, 20000, 0, "um", False, 'position at 0 counts'),
-    30: ParamSpec("CAL_RAW_MIN", 30, ('telehand',), True, 0, 1023, 0, "counts", False, "raw value at the slider's 0 mm end"),
-    31: ParamSpec("CAL_RAW_MAX", 31, ('telehand',), True, 0, 1023, 1023, "counts", False, "raw value at the slider's 20 mm end"),
-    32: ParamSpec("CAL_INVERT", 32, ('telehand',), True, 0, 1, 0, "", False, '1 if the slider reads backwards'),
-    33: ParamSpec("CAL_JOINT_MAP", 33, ('telehand',), True, 0, 11, (6, 8, 7, 3, 5, 4, 0, 2, 1, 9, 11, 10), "", False, 'joint driven by slider [index]; the default is the reference map'),
-    34: ParamSpec("FILTER_CUTOFF_HZ", 34, ('telehand',), False, 0, 500, 40, "Hz", False, 'slider first-order low-pass cutoff; 0 disables'),
-    35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband (hysteresis on the filtered value)'),
-    36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 1000, "Hz", False, 'full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries'),
-    37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 13 clocks must fit 80 % of ADC_CLOCK_KHZ'),
-    39: ParamSpec("ADC_CLOCK_KHZ", 39, ('telehand',), False, 125, 1000, 1000, "kHz", False, "ADC clock, one of 125, 250, 500, 1000 (prescaler 128 to 16); a conversion is 13 clocks. 1000 gives the lowest twin latency at about 9 effective bits (the low-pass averages the noise); 250 or less gives the datasheet's full 10-bit accuracy"),
-    38: ParamSpec("SLIDER_PIN", 38, ('telehand',), True, 0, 15, (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13), "", False, 'analog pin (A0..A15) of slider [index]'),
+    1: ParamSpec("STATE_HZ", 1, ('deltahand',), False, 0, 1000, 250, "Hz", False, 'JOINT_STATE stream rate, at most CONTROL_HZ (a frame follows a control step); 0 stops the stream', (), ('CONTROL_HZ',), ()),
+    21: ParamSpec("CONTROL_HZ", 21, ('deltahand',), False, 20, 500, 250, "Hz", False, "fixed control loop rate; one I2C cycle (12 ADC reads, the changed motor registers, the motor boards' health check) must fit its period by the bus-time model", ('IDLE',), ('I2C_KHZ', 'STATE_HZ'), ()),
+    22: ParamSpec("I2C_KHZ", 22, ('deltahand',), False, 100, 400, 400, "kHz", False, 'I2C clock (the ADS1015 allows 400 kHz at most outside high-speed mode)', ('IDLE',), ('CONTROL_HZ',), ()),
+    5: ParamSpec("SLIDERS_HZ", 5, ('telehand',), False, 0, 2500, 1000, "Hz", False, 'SLIDERS stream rate, at most SCAN_HZ; 0 stops the stream', (), ('SCAN_HZ',), ()),
+    6: ParamSpec("SLIDERS_TWIN_HZ", 6, ('telehand',), False, 0, 2500, 500, "Hz", False, 'SLIDERS stream rate while twin forwarding is on (at 16 MHz the Mega cannot build 1 kHz of both streams), at most SCAN_HZ', (), ('SCAN_HZ',), ()),
+    2: ParamSpec("TWIN_ENABLE", 2, ('deltahand', 'telehand'), False, 0, 1, 0, "", False, 'TeleHand: forward SET_TARGETS on the twin UART; DeltaHand: accept them (enter TWIN mode)', (), (), ()),
+    3: ParamSpec("TWIN_HZ", 3, ('telehand',), False, 10, 2500, 1000, "Hz", False, 'twin forwarding rate, at most SCAN_HZ', (), ('SCAN_HZ',), ()),
+    4: ParamSpec("HOST_BAUD", 4, ('telehand',), False, 9600, 2000000, 1000000, "baud", False, 'host link (UART0) baud rate; stored with CONFIG_STORE SAVE and applied at the next reset', (), (), ()),
+    10: ParamSpec("KP", 10, ('deltahand',), True, 0, 100000, 3000, "permille/mm", False, "proportional gain (tuned on the virtual DeltaHand's plant; the reference used 400)", (), (), ()),
+    11: ParamSpec("KI", 11, ('deltahand',), True, 0, 100000, 2000, "permille/(mm*s)", False, 'integral gain', (), (), ()),
+    12: ParamSpec("KD", 12, ('deltahand',), True, 0, 100000, 0, "permille*s/mm/1000", False, 'derivative gain (on measurement)', (), (), ()),
+    13: ParamSpec("DEADBAND_UM", 13, ('deltahand',), True, 0, 2000, 20, "um", False, 'position error below which the output is zero', (), (), ()),
+    14: ParamSpec("MAX_EFFORT", 14, ('deltahand',), True, 0, 1000, 1000, "permille", False, 'output limit', (), (), ()),
+    15: ParamSpec("TARGET_MIN_UM", 15, ('deltahand',), True, 0, 20000, 1000, "um", False, 'lowest allowed target', ('IDLE',), ('TARGET_MAX_UM',), ()),
+    16: ParamSpec("TARGET_MAX_UM", 16, ('deltahand',), True, 0, 20000, 19000, "um", False, 'highest allowed target', ('IDLE',), ('TARGET_MIN_UM',), ()),
+    17: ParamSpec("SLEW_UM_PER_S", 17, ('deltahand',), False, 100, 200000, 50000, "um/s", False, 'target slew-rate limit', (), (), ()),
+    18: ParamSpec("WATCHDOG_MS", 18, ('deltahand',), False, 10, 10000, 200, "ms", False, 'command watchdog time', (), (), ()),
+    19: ParamSpec("WATCHDOG_ACTION", 19, ('deltahand',), False, 0, 1, 0, "", False, '0 = hold position, 1 = stop motors', (), (), ()),
+    20: ParamSpec("STALL_MS", 20, ('deltahand',), False, 10, 10000, 500, "ms", False, 'saturated effort without motion for this long is a stall', (), (), ()),
+    23: ParamSpec("STALL_EFFORT", 23, ('deltahand',), False, 100, 1000, 900, "permille", False, 'effort (or MAX_EFFORT, if lower) at or above which a joint counts as saturated', (), (), ()),
+    24: ParamSpec("STALL_MOTION_UM", 24, ('deltahand',), False, 10, 5000, 200, "um", False, 'a saturated joint that moves less than this in STALL_MS is stalled', (), (), ()),
+    25: ParamSpec("KFF", 25, ('deltahand',), True, 0, 1000, 40, "permille/(mm/s)", False, "feed-forward of the target's velocity (after slew); about 1000 / the actuator's no-load speed in mm/s", (), (), ()),
+    26: ParamSpec("POS_SCALE", 26, ('deltahand',), True, 1000, 50000, 12000, "um/1000 counts", False, "potentiometer scale; the reference's counts x 0.003 x 0.02 / 5 m is 12000", ('IDLE',), (), ()),
+    27: ParamSpec("POS_OFFSET_UM", 27, ('deltahand',), True, -20000, 20000, 0, "um", False, 'position at 0 counts', ('IDLE',), (), ()),
+    30: ParamSpec("CAL_RAW_MIN", 30, ('telehand',), True, 0, 1023, 0, "counts", False, "raw value at the slider's 0 mm end", (), (), ()),
+    31: ParamSpec("CAL_RAW_MAX", 31, ('telehand',), True, 0, 1023, 1023, "counts", False, "raw value at the slider's 20 mm end", (), (), ()),
+    32: ParamSpec("CAL_INVERT", 32, ('telehand',), True, 0, 1, 0, "", False, '1 if the slider reads backwards', (), (), ()),
+    33: ParamSpec("CAL_JOINT_MAP", 33, ('telehand',), True, 0, 11, (6, 8, 7, 3, 5, 4, 0, 2, 1, 9, 11, 10), "", False, 'joint driven by slider [index]; the default is the reference map', (), (), ()),
+    34: ParamSpec("FILTER_CUTOFF_HZ", 34, ('telehand',), False, 0, 500, 40, "Hz", False, 'slider first-order low-pass cutoff; 0 disables', (), ('SCAN_HZ',), ()),
+    35: ParamSpec("DEADBAND_COUNTS", 35, ('telehand',), False, 0, 16, 1, "counts", False, 'slider jitter deadband (hysteresis on the filtered value)', (), (), ()),
+    36: ParamSpec("SCAN_HZ", 36, ('telehand',), False, 100, 2500, 1000, "Hz", False, 'full 12-slider scans per second (timer-paced); each scan is filtered, and SLIDERS and twin frames go out on scan boundaries', (), ('OVERSAMPLE', 'SLIDERS_HZ', 'SLIDERS_TWIN_HZ', 'TWIN_HZ', 'FILTER_CUTOFF_HZ'), ()),
+    37: ParamSpec("OVERSAMPLE", 37, ('telehand',), False, 1, 4, 1, "", False, 'conversions averaged per slider per scan; SCAN_HZ x 12 x OVERSAMPLE x 13 clocks must fit 80 % of ADC_CLOCK_KHZ', (), ('SCAN_HZ',), ()),
+    39: ParamSpec("ADC_CLOCK_KHZ", 39, ('telehand',), False, 125, 1000, 1000, "kHz", False, "ADC clock, one of 125, 250, 500, 1000 (prescaler 128 to 16); a conversion is 13 clocks. 1000 gives the lowest twin latency at about 9 effective bits (the low-pass averages the noise); 250 or less gives the datasheet's full 10-bit accuracy", (), ('SCAN_HZ',), (125, 250, 500, 1000)),
+    38: ParamSpec("SLIDER_PIN", 38, ('telehand',), True, 0, 15, (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13), "", False, 'analog pin (A0..A15) of slider [index]', (), (), ()),
 }
 
 ENUMS: dict[str, type[enum.IntEnum]] = {"BoardKind": BoardKind, "Mode": Mode, "Error": Error, "FaultCode": FaultCode, "ConfigAction": ConfigAction, "Port": Port}
