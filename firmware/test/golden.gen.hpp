@@ -10,7 +10,7 @@
 
 namespace golden {
 
-constexpr uint32_t kSchemaHash = 0xDFE5548FUL;
+constexpr uint32_t kSchemaHash = 0xB6AD32D4UL;
 constexpr uint16_t kCrcCheck = 0x29B1U;
 
 struct CobsVector {
