@@ -70,15 +70,25 @@ def test_cap_expert_is_repeatable_and_noisy() -> None:
     assert len(pose) == 12 and all(1.0 <= v <= 19.0 for v in pose)  # the board's target limits
 
 
-def test_cap_expert_ends_back_at_the_rest_pose() -> None:
-    """After the turn the hand goes home: "done" must not look like a grip in progress."""
+def test_cap_expert_ends_at_the_done_pose() -> None:
+    """After the turn the hand goes to the done pose: "done" must look like neither a grip in
+    progress nor the start (the rest pose, every joint 5 mm further out); done_z_mm None: the rest pose."""
+    c = CapTwistExpertConfig()
+    done, rest = c.done_joints(), c.rest_joints()
+    assert np.allclose(done - rest, 5.0, atol=0.05)
+    assert np.allclose(CapTwistExpertConfig(done_z_mm=None).done_joints(), rest)
     w = World(CapTwist())
-    ok, expert = run_in_world(w, np.random.default_rng(3), CapTwistExpertConfig(), DURATION_S)
+    ok, expert = run_in_world(w, np.random.default_rng(3), c, DURATION_S)
     assert ok and expert.done and expert.done_at_s is not None and expert.done_at_s < DURATION_S - 1.0
-    assert np.abs(expert.joints(DURATION_S) - CapTwistExpertConfig().rest_joints()).max() < 0.3
-    assert np.abs(w.joints_mm - CapTwistExpertConfig().rest_joints()).max() < 0.3
+    assert np.abs(expert.joints(DURATION_S) - done).max() < 0.3
+    assert np.abs(w.joints_mm - done).max() < 0.3
     assert not w.tip_object_contacts()  # the tips let go of the cap
     assert w.success()  # going home did not disturb the cap
+
+
+def test_cap_expert_done_z_is_checked() -> None:
+    with pytest.raises(ValueError, match="done_z_mm"):
+        CapTwistExpertConfig(done_z_mm=-20.0)
 
 
 def test_cap_expert_is_closed_loop_on_the_cap_angle() -> None:

@@ -24,8 +24,9 @@ inside the wall the target lies (the coupling's 0.4 N per mm), whatever the cap'
    chord, which would cut into the wall) to the next stroke's start and close again; the next
    stroke's direction is the sign of the remaining error, so an overshoot is turned back.
 4. finish: once the cap is within `finish_tol` of the target after a stroke, the tips back off
-   outward and the hand goes back to the rest pose (`home_after`) and holds: "done" looks unlike a
-   grip in progress (see the Block Slide expert on why that matters to a policy).
+   outward and the hand goes to the done pose (`home_after`: the rest pose `done_z_mm` low) and
+   holds: "done" looks unlike a grip in progress and unlike the start (see the Block Slide expert on
+   why that matters to a policy).
 
 Noise (drawn per episode from the rng): grip height, depth, gap, speeds, stroke length, where the
 arc is centred, the lead, start delay; a small per-stroke jitter of the stroke length. Fingertip
@@ -36,13 +37,13 @@ target out of reach is approached as far as reach allows.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import numpy.typing as npt
 
 from ....hand.geometry import N_FINGERS
-from ....hand.kinematics import UnreachableError
+from ....hand.kinematics import HandKinematics, UnreachableError
 from ...tip_control import ExpertConfig, TipPathExpert
 from ...world import World
 from .task import CapTwist
@@ -92,7 +93,12 @@ class CapTwistExpertConfig(ExpertConfig["CapTwistExpert"]):
     start_delay_s: tuple[float, float] = (0.0, 0.3)
     max_strokes: int = 8
     retreat_mm: float = 6.0  # finishing: this far further out from the wall before going home
-    home_after: bool = True  # after the retreat, back to the rest pose (else hold where it ended)
+    home_after: bool = True  # after the retreat, back to the done pose (else hold where it ended)
+    # The done pose: the rest pose with the tips this low (None: the rest pose itself). Unlike the
+    # start, it tells "done" from "not begun" by the joints alone; at the start pose only the
+    # stripe-on-tick does, and a policy that misread it twisted again from rest (issue 23: 7 of 15
+    # failures). 5 mm lower: 5/20 -> 8/20 and 4/20 -> 5/20 on two training seeds (docs/results.md).
+    done_z_mm: float | None = -50.0
 
     def __post_init__(self) -> None:
         if not self.modes:
@@ -126,6 +132,14 @@ class CapTwistExpertConfig(ExpertConfig["CapTwistExpert"]):
             raise ValueError(f"CapTwistExpertConfig.max_strokes: want >= 1, got {self.max_strokes}")
         if self.retreat_mm < 0.0:
             raise ValueError(f"CapTwistExpertConfig.retreat_mm: must be >= 0, got {self.retreat_mm}")
+        if self.done_z_mm is not None and not -60.0 <= self.done_z_mm <= -35.0:
+            raise ValueError(f"CapTwistExpertConfig.done_z_mm: want -60..-35 mm or None, got {self.done_z_mm}")
+
+    def done_joints(self, kinematics: HandKinematics | None = None) -> F64:
+        """The pose the expert holds once done (12 joint travels, mm): the rest pose, done_z_mm low."""
+        if self.done_z_mm is None:
+            return self.rest_joints(kinematics)
+        return replace(self, rest_z_mm=self.done_z_mm).rest_joints(kinematics)
 
     def make(
         self, world: World, rng: np.random.Generator, start_joints_mm: npt.ArrayLike | None = None
@@ -187,6 +201,7 @@ class CapTwistExpert(TipPathExpert):
         self._joints: F64 = start.reshape(3 * N_FINGERS).copy()
         self._cmd: F64 = self.kin.fk(self._joints)  # the commanded fingertips (4, 3), rate-limited
         self._rest_tips: F64 = self.kin.fk(c.rest_joints(self.kin))
+        self._done_tips: F64 = self.kin.fk(c.done_joints(self.kin))
         # Multimodal: the grip is drawn among the modes that reach an arc long enough to turn the cap
         # (an off-centre cap can put one finger's wall out of reach); with none, a shallower grip.
         self._mode, self._reach = self._choose_mode(rng)
@@ -357,10 +372,10 @@ class CapTwistExpert(TipPathExpert):
                     self.done_at_s = t
             return tips, self.approach_speed
         if self.phase == "home":
-            # Back to the rest pose, where the episode began: "done" looks nothing like a grip.
-            if self._arrived(self._rest_tips) or self._stalled_s > STALL_S:
+            # To the done pose (the rest pose, lower): "done" looks like neither a grip nor the start.
+            if self._arrived(self._done_tips) or self._stalled_s > STALL_S:
                 self.phase, self.done_at_s = "hold", t
-            return self._rest_tips.copy(), self.approach_speed
+            return self._done_tips.copy(), self.approach_speed
         return self._cmd.copy(), 0.0
 
 
