@@ -17,7 +17,7 @@ PY := .venv/bin/python
 NATIVE := build/native
 JOBS ?= $(shell nproc)
 B ?= all
-BENCH_GROUPS := protocol telehand deltahand sdk policy world
+BENCH_GROUPS := protocol telehand deltahand sdk policy world learning
 
 .PHONY: deps setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
         $(addprefix bench-,$(BENCH_GROUPS))
@@ -117,6 +117,10 @@ bench-policy: setup native
 
 bench-world: setup native
 	$(PY) bench/world.py
+
+# Trains and scores three policies: about 40 min on 2 cores.
+bench-learning: setup
+	MUJOCO_GL=egl $(PY) bench/learning.py
 
 demo: setup sim-boards
 	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo
