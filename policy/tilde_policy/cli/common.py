@@ -68,7 +68,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--log-every", type=int, default=None)
     g.add_argument("--no-ema", action="store_true", help="train without the EMA copy of the weights")
     g.add_argument("--no-progress", action="store_true", help="no progress bar (metrics.jsonl is still written)")
-    g.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
+    g.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: one per free core)")
 
 
 def train_overrides(args: argparse.Namespace) -> dict[str, Any]:
@@ -78,6 +78,8 @@ def train_overrides(args: argparse.Namespace) -> dict[str, Any]:
         given["betas"] = tuple(args.betas)
     if args.no_ema:
         given["ema"] = False
+    # --threads fixes the count; without it, the cores other work leaves free (tilde_policy.threads).
+    given["cpu_threads"] = args.threads if args.threads is not None else "auto"
     return given
 
 
@@ -99,7 +101,7 @@ def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
     p.add_argument("--max-frame-age", type=float, default=0.5, help="s; an older camera frame stops the hand")
     p.add_argument("--raw-weights", action="store_true", help="the raw weights, not the EMA ones")
     p.add_argument("--device", default="cpu")
-    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: one per free core)")
     p.add_argument("--log", default=None, help=log_help)
 
 
@@ -111,6 +113,7 @@ def runner_config(args: argparse.Namespace) -> RunnerConfig:
         num_inference_steps=args.ddim_steps,
         device=args.device,
         log_path=args.log,
+        cpu_threads=args.threads if args.threads is not None else "auto",
     )
 
 

@@ -25,6 +25,8 @@ class RunnerConfig:
     num_inference_steps: DDIM steps for a diffusion policy (None: its config's).
     first_chunk_timeout_s: the first inference, which also warms the model up.
     log_path: a JSON-lines log of chunks, stalls and the stop (None: no file).
+    cpu_threads: torch's CPU threads: None keeps its setting, a number fixes it, "auto" follows
+        the cores other work leaves free (tilde_policy.threads), re-checked every 10 s.
     """
 
     control_hz: float = 50.0
@@ -37,8 +39,12 @@ class RunnerConfig:
     seed: int = 0
     first_chunk_timeout_s: float = 60.0
     log_path: str | None = None
+    cpu_threads: int | str | None = None
 
     def __post_init__(self) -> None:
+        fixed = isinstance(self.cpu_threads, int) and not isinstance(self.cpu_threads, bool) and self.cpu_threads > 0
+        if not (self.cpu_threads is None or self.cpu_threads == "auto" or fixed):
+            raise ValueError(f"cpu_threads must be None, 'auto' or a positive integer, got {self.cpu_threads!r}")
         for name in ("control_hz", "max_state_age_s", "max_frame_age_s", "max_stall_s", "first_chunk_timeout_s"):
             _positive(name, getattr(self, name))
         if self.control_hz > 1000:

@@ -44,6 +44,10 @@ class TrainConfig:
     ema_max_decay: float = 0.9999
     num_workers: int = 0
     log_every: int = 50
+    # CPU threads: None keeps torch's setting; a number fixes it; "auto" follows the cores other work
+    # leaves free, re-checked every 10 s (tilde_policy.threads: on a shared machine a thread per core
+    # trains several times slower than one per free core).
+    cpu_threads: int | str | None = None
 
     def __post_init__(self) -> None:
         if (self.steps is None) == (self.epochs is None):
@@ -56,6 +60,9 @@ class TrainConfig:
             value = getattr(self, name)
             if not _is_int(value) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        auto = self.cpu_threads is None or self.cpu_threads == "auto"
+        if not auto and (not _is_int(self.cpu_threads) or int(self.cpu_threads or 0) < 1):
+            raise ValueError(f"cpu_threads must be None, 'auto' or a positive integer, got {self.cpu_threads!r}")
         for name in ("warmup_steps", "num_workers"):
             value = getattr(self, name)
             if not _is_int(value) or value < 0:

@@ -86,6 +86,7 @@ def train_policy(
         checkpoint_every=cfg.train_steps,
         out_dir=str(out_dir),
         log_every=max(1, cfg.train_steps // 20),
+        cpu_threads="auto",  # the cores other work leaves free (a busy machine trained 6x slower)
     )
     result = train(
         policy, windows, tcfg, normalizer=normalizer, data_config=data_cfg, policy_type=policy_type, progress=progress

@@ -18,6 +18,7 @@ from tilde_policy.models.modeling_diffusion import DiffusionPolicy
 from tilde_policy.runner.chunk import ActionChunk
 from tilde_policy.runner.loaded import LoadedPolicy
 from tilde_policy.runner.observation import Observation, policy_input
+from tilde_policy.threads import ThreadGovernor
 
 
 def infer_actions(
@@ -46,8 +47,18 @@ class _Request:
 
 
 class InferenceWorker:
-    def __init__(self, lp: LoadedPolicy, device: str, seed: int, num_inference_steps: int | None) -> None:
+    def __init__(
+        self,
+        lp: LoadedPolicy,
+        device: str,
+        seed: int,
+        num_inference_steps: int | None,
+        cpu_threads: int | str | None = None,
+    ) -> None:
         self.lp = lp
+        self.governor = ThreadGovernor() if cpu_threads == "auto" and device == "cpu" else None
+        if isinstance(cpu_threads, int):
+            torch.set_num_threads(cpu_threads)
         self.device = torch.device(device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.num_inference_steps = num_inference_steps
@@ -85,6 +96,8 @@ class InferenceWorker:
             if req is None:
                 return
             try:
+                if self.governor is not None:
+                    self.governor.tick()  # measures only every 10 s
                 actions = infer_actions(self.lp, req.history, self.device, self.generator, self.num_inference_steps)
                 latest = req.history[-1]
                 chunk = ActionChunk(

@@ -130,7 +130,7 @@ class PolicyRunner:
         limits = self.hand.limits()
         lo, hi = np.asarray(limits.min_mm), np.asarray(limits.max_mm)
         self._log = open(cfg.log_path, "a", encoding="utf-8") if cfg.log_path else None  # noqa: SIM115
-        worker = InferenceWorker(lp, cfg.device, cfg.seed, cfg.num_inference_steps)
+        worker = InferenceWorker(lp, cfg.device, cfg.seed, cfg.num_inference_steps, cfg.cpu_threads)
         latencies: list[float] = []
         counters = {"late": 0, "stalls": 0, "sends": 0, "clipped": 0}
         self._first_send = math.nan
