@@ -114,6 +114,7 @@ bench-sdk: native avr-images
 
 bench-policy: setup native
 	$(PY) bench/policy.py
+	$(PY) bench/policy_busy.py
 
 bench-world: setup native
 	$(PY) bench/world.py
