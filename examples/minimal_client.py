@@ -1,6 +1,6 @@
 """A DeltaHand client written from docs/protocol.md alone: no tilde_sdk import, only pyserial.
 
-    python examples/minimal_client.py PORT --schema-hash 0xDFE5548F --target-mm 12
+    python examples/minimal_client.py PORT --schema-hash 0xB6AD32D4 --target-mm 12
 
 HELLO -> INFO, POSITION mode (NACK BUSY retried), targets at 50 Hz, a JOINT_STATE as JSON (docs/client.md).
 """

@@ -91,7 +91,5 @@ def test_write_modes_reach_the_sdk_and_the_firmware() -> None:
     assert m.PARAMS[m.ParamId.CONTROL_HZ].write_modes == ("IDLE",)
     assert m.PARAMS[m.ParamId.KP].write_modes == ()
     hpp = (ROOT / "firmware/common/protocol/messages.gen.hpp").read_text()
-    assert (
-        "param::kControlHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(20), INT32_C(500), 0x01U}"
-        in hpp
-    )
+    assert "    case param::kControlHz:\n      return 0x01U;" in hpp
+    assert "    case param::kKp:\n      return" not in hpp

@@ -166,7 +166,6 @@ def _params(s: Schema) -> list[str]:
         "  bool read_only;",
         "  int32_t min;",
         "  int32_t max;",
-        "  uint8_t write_modes;  // bit (1 << Mode) per mode a CONFIG_SET may write it in",
         "};",
         "",
         "// Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.",
@@ -178,13 +177,27 @@ def _params(s: Schema) -> list[str]:
         o.append(f"    case param::{_kcamel(p.name)}:")
         o.append(
             f"      out = ParamInfo{{param::{_kcamel(p.name)}, static_cast<uint8_t>({bits}), "
-            f"{str(p.per_joint).lower()}, {str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}, "
-            f"{_mode_bits(s, p.write_modes)}}};"
+            f"{str(p.per_joint).lower()}, {str(p.read_only).lower()}, {_i32(p.min)}, {_i32(p.max)}}};"
         )
         o.append("      return true;")
     o += [
         "    default:",
         "      return false;",
+        "  }",
+        "}",
+        "",
+        "// The modes a CONFIG_SET may write a parameter in, bit (1 << Mode); 0xFF: every mode (and an",
+        "// unknown id). Apart from ParamInfo: a wider ParamInfo was laid out as a table in RAM on the AVR.",
+        "inline uint8_t param_write_modes(uint16_t id) {",
+        "  switch (id) {",
+    ]
+    for p in s.params:
+        if p.write_modes:
+            o.append(f"    case param::{_kcamel(p.name)}:")
+            o.append(f"      return {_mode_bits(s, p.write_modes)};")
+    o += [
+        "    default:",
+        "      return 0xFFU;",
         "  }",
         "}",
         "",

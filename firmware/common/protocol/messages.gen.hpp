@@ -813,116 +813,136 @@ struct ParamInfo {
   bool read_only;
   int32_t min;
   int32_t max;
-  uint8_t write_modes;  // bit (1 << Mode) per mode a CONFIG_SET may write it in
 };
 
 // Fills `out` and returns true when `id` is a parameter; code, not a table, so it stays in flash.
 inline bool param_info(uint16_t id, ParamInfo& out) {
   switch (id) {
     case param::kStateHz:
-      out = ParamInfo{param::kStateHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1000), 0xFFU};
+      out = ParamInfo{param::kStateHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1000)};
       return true;
     case param::kControlHz:
-      out = ParamInfo{param::kControlHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(20), INT32_C(500), 0x01U};
+      out = ParamInfo{param::kControlHz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(20), INT32_C(500)};
       return true;
     case param::kI2cKhz:
-      out = ParamInfo{param::kI2cKhz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(400), 0x01U};
+      out = ParamInfo{param::kI2cKhz, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(400)};
       return true;
     case param::kSlidersHz:
-      out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500), 0xFFU};
+      out = ParamInfo{param::kSlidersHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
       return true;
     case param::kSlidersTwinHz:
-      out = ParamInfo{param::kSlidersTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500), 0xFFU};
+      out = ParamInfo{param::kSlidersTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(2500)};
       return true;
     case param::kTwinEnable:
-      out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1), 0xFFU};
+      out = ParamInfo{param::kTwinEnable, static_cast<uint8_t>(kBoardDeltaHand | kBoardTeleHand), false, false, INT32_C(0), INT32_C(1)};
       return true;
     case param::kTwinHz:
-      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(2500), 0xFFU};
+      out = ParamInfo{param::kTwinHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(10), INT32_C(2500)};
       return true;
     case param::kHostBaud:
-      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(9600), INT32_C(2000000), 0xFFU};
+      out = ParamInfo{param::kHostBaud, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(9600), INT32_C(2000000)};
       return true;
     case param::kKp:
-      out = ParamInfo{param::kKp, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000), 0xFFU};
+      out = ParamInfo{param::kKp, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
       return true;
     case param::kKi:
-      out = ParamInfo{param::kKi, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000), 0xFFU};
+      out = ParamInfo{param::kKi, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
       return true;
     case param::kKd:
-      out = ParamInfo{param::kKd, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000), 0xFFU};
+      out = ParamInfo{param::kKd, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(100000)};
       return true;
     case param::kDeadbandUm:
-      out = ParamInfo{param::kDeadbandUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(2000), 0xFFU};
+      out = ParamInfo{param::kDeadbandUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(2000)};
       return true;
     case param::kMaxEffort:
-      out = ParamInfo{param::kMaxEffort, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000), 0xFFU};
+      out = ParamInfo{param::kMaxEffort, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
       return true;
     case param::kTargetMinUm:
-      out = ParamInfo{param::kTargetMinUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000), 0x01U};
+      out = ParamInfo{param::kTargetMinUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
       return true;
     case param::kTargetMaxUm:
-      out = ParamInfo{param::kTargetMaxUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000), 0x01U};
+      out = ParamInfo{param::kTargetMaxUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(20000)};
       return true;
     case param::kSlewUmPerS:
-      out = ParamInfo{param::kSlewUmPerS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(200000), 0xFFU};
+      out = ParamInfo{param::kSlewUmPerS, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(200000)};
       return true;
     case param::kWatchdogMs:
-      out = ParamInfo{param::kWatchdogMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000), 0xFFU};
+      out = ParamInfo{param::kWatchdogMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
       return true;
     case param::kWatchdogAction:
-      out = ParamInfo{param::kWatchdogAction, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1), 0xFFU};
+      out = ParamInfo{param::kWatchdogAction, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(0), INT32_C(1)};
       return true;
     case param::kStallMs:
-      out = ParamInfo{param::kStallMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000), 0xFFU};
+      out = ParamInfo{param::kStallMs, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(10000)};
       return true;
     case param::kStallEffort:
-      out = ParamInfo{param::kStallEffort, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(1000), 0xFFU};
+      out = ParamInfo{param::kStallEffort, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(100), INT32_C(1000)};
       return true;
     case param::kStallMotionUm:
-      out = ParamInfo{param::kStallMotionUm, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(5000), 0xFFU};
+      out = ParamInfo{param::kStallMotionUm, static_cast<uint8_t>(kBoardDeltaHand), false, false, INT32_C(10), INT32_C(5000)};
       return true;
     case param::kKff:
-      out = ParamInfo{param::kKff, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000), 0xFFU};
+      out = ParamInfo{param::kKff, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(0), INT32_C(1000)};
       return true;
     case param::kPosScale:
-      out = ParamInfo{param::kPosScale, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(1000), INT32_C(50000), 0x01U};
+      out = ParamInfo{param::kPosScale, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(1000), INT32_C(50000)};
       return true;
     case param::kPosOffsetUm:
-      out = ParamInfo{param::kPosOffsetUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(-20000), INT32_C(20000), 0x01U};
+      out = ParamInfo{param::kPosOffsetUm, static_cast<uint8_t>(kBoardDeltaHand), true, false, INT32_C(-20000), INT32_C(20000)};
       return true;
     case param::kCalRawMin:
-      out = ParamInfo{param::kCalRawMin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023), 0xFFU};
+      out = ParamInfo{param::kCalRawMin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
       return true;
     case param::kCalRawMax:
-      out = ParamInfo{param::kCalRawMax, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023), 0xFFU};
+      out = ParamInfo{param::kCalRawMax, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1023)};
       return true;
     case param::kCalInvert:
-      out = ParamInfo{param::kCalInvert, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1), 0xFFU};
+      out = ParamInfo{param::kCalInvert, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(1)};
       return true;
     case param::kCalJointMap:
-      out = ParamInfo{param::kCalJointMap, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(11), 0xFFU};
+      out = ParamInfo{param::kCalJointMap, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(11)};
       return true;
     case param::kFilterCutoffHz:
-      out = ParamInfo{param::kFilterCutoffHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(500), 0xFFU};
+      out = ParamInfo{param::kFilterCutoffHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(500)};
       return true;
     case param::kDeadbandCounts:
-      out = ParamInfo{param::kDeadbandCounts, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16), 0xFFU};
+      out = ParamInfo{param::kDeadbandCounts, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(0), INT32_C(16)};
       return true;
     case param::kScanHz:
-      out = ParamInfo{param::kScanHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(100), INT32_C(2500), 0xFFU};
+      out = ParamInfo{param::kScanHz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(100), INT32_C(2500)};
       return true;
     case param::kOversample:
-      out = ParamInfo{param::kOversample, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(1), INT32_C(4), 0xFFU};
+      out = ParamInfo{param::kOversample, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(1), INT32_C(4)};
       return true;
     case param::kAdcClockKhz:
-      out = ParamInfo{param::kAdcClockKhz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(125), INT32_C(1000), 0xFFU};
+      out = ParamInfo{param::kAdcClockKhz, static_cast<uint8_t>(kBoardTeleHand), false, false, INT32_C(125), INT32_C(1000)};
       return true;
     case param::kSliderPin:
-      out = ParamInfo{param::kSliderPin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(15), 0xFFU};
+      out = ParamInfo{param::kSliderPin, static_cast<uint8_t>(kBoardTeleHand), true, false, INT32_C(0), INT32_C(15)};
       return true;
     default:
       return false;
+  }
+}
+
+// The modes a CONFIG_SET may write a parameter in, bit (1 << Mode); 0xFF: every mode (and an
+// unknown id). Apart from ParamInfo: a wider ParamInfo was laid out as a table in RAM on the AVR.
+inline uint8_t param_write_modes(uint16_t id) {
+  switch (id) {
+    case param::kControlHz:
+      return 0x01U;
+    case param::kI2cKhz:
+      return 0x01U;
+    case param::kTargetMinUm:
+      return 0x01U;
+    case param::kTargetMaxUm:
+      return 0x01U;
+    case param::kPosScale:
+      return 0x01U;
+    case param::kPosOffsetUm:
+      return 0x01U;
+    default:
+      return 0xFFU;
   }
 }
 

@@ -29,8 +29,7 @@ inline Error param_check_read(uint16_t id, uint8_t index, uint8_t board) {
 // The schema's write_modes: may a CONFIG_SET write `id` in `mode`? Checked before
 // anything else; an unknown parameter passes here and fails the lookup after.
 inline bool param_mode_ok(uint16_t id, Mode mode) {
-  ParamInfo info{};
-  return !param_info(id, info) || (info.write_modes & (1U << static_cast<unsigned>(mode))) != 0U;
+  return (param_write_modes(id) & (1U << static_cast<unsigned>(mode))) != 0U;
 }
 
 // `detail` names what is wrong: the parameter, or the index for BAD_INDEX.
