@@ -7,10 +7,10 @@ from collections.abc import Sequence
 
 from .. import __version__
 from ..errors import TildeError
-from . import boards, calibrate, config, dataset, flash, fuzz, monitor, plot, record, replay, sim, teleop
+from . import boards, calibrate, config, dataset, flash, fuzz, monitor, plot, record, replay, sim, teleop, view
 from .common import Ui
 
-COMMANDS = (boards, monitor, calibrate, config, teleop, record, replay, plot, dataset, sim, fuzz, flash)
+COMMANDS = (boards, monitor, calibrate, config, teleop, record, replay, plot, view, dataset, sim, fuzz, flash)
 
 # Exit codes: 0 ok, 1 the operation failed, 2 bad usage, 3 a needed package is missing, 130 Ctrl-C.
 EXIT_FAILED, EXIT_USAGE, EXIT_MISSING, EXIT_INTERRUPTED = 1, 2, 3, 130
@@ -20,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="tilde",
         description="Script the Tilde DeltaHand and TeleHand: inspect, monitor, calibrate, teleoperate, "
-        "record, replay, plot, build datasets, simulate, fuzz and flash.",
+        "record, replay, plot, view, build datasets, simulate, fuzz and flash.",
     )
     ap.add_argument("--version", action="version", version=f"tilde_sdk {__version__}")
     ap.add_argument("--debug", action="store_true", help="show the traceback of an error")

@@ -6,6 +6,7 @@ import argparse
 
 from .common import Subparsers, Ui, add_command
 from .render import snapshot_view
+from .view import add_view_flags, live_view
 
 
 def register(sub: Subparsers) -> None:
@@ -15,12 +16,15 @@ def register(sub: Subparsers) -> None:
     p.add_argument("--once", action="store_true", help="print one snapshot after --period and exit")
     p.add_argument("--period", type=float, default=0.25, help="seconds between refreshes (default 0.25)")
     p.add_argument("--no-board-stats", action="store_true", help="do not ask the board for STATS")
+    add_view_flags(p)
 
 
 def _monitor(args: argparse.Namespace, ui: Ui) -> int:
     from ..tools.monitor import Monitor, connect
 
-    with connect(args.port) as dev:
+    with live_view(args, "monitor") as view, connect(args.port) as dev:
+        if view is not None:
+            view.attach(dev)
         mon = Monitor(dev, board_stats=not args.no_board_stats)
         if args.once:
             ui.out.print(snapshot_view(next(mon.watch(seconds=args.period, period=args.period))))

@@ -11,6 +11,7 @@ from typing import Any
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from .common import Subparsers, Ui, add_command, parse_size
+from .view import add_view_flags, live_view
 
 
 def register(sub: Subparsers) -> None:
@@ -43,6 +44,7 @@ def register(sub: Subparsers) -> None:
     p.add_argument("--relay", action="store_true", help="teleop relayed by this host instead of the twin cable")
     p.add_argument("--max-mismatch", type=float, default=None, help="refuse to engage beyond this, mm (default 4)")
     p.add_argument("--no-teleop", action="store_true", help="do not engage teleop (e.g. a policy drives)")
+    add_view_flags(p)
 
 
 def _camera(text: str) -> tuple[str, str]:
@@ -58,25 +60,34 @@ def _record(args: argparse.Namespace, ui: Ui) -> int:
     from ..clients.telehand import TeleHand
     from ..link.open_board import open_board
     from ..recorder import RecordingSession, SessionConfig, SessionStatus, TerminalKeys
-    from ..twin import DEFAULT_MAX_MISMATCH_MM, Relay, engage
+    from ..twin import DEFAULT_MAX_MISMATCH_MM, Forwarded, Relay, engage
 
     if args.telehand is None and args.deltahand is None:
         raise ValueError("nothing to record: give --telehand and/or --deltahand")
     sessions: list[RecordingSession] = []
+    cameras = [_camera(c) for c in args.camera]
     with contextlib.ExitStack() as stack:
+        view = stack.enter_context(live_view(args, f"record {Path(args.root).name}", [n for n, _ in cameras]))
         tele = open_board(args.telehand, TeleHand) if args.telehand else None
         if tele is not None:
             stack.callback(tele.close)
         hand = open_board(args.deltahand, DeltaHand) if args.deltahand else None
         if hand is not None:
             stack.callback(hand.close)
+        for dev in (tele, hand):
+            if view is not None and dev is not None:
+                view.attach(dev)
         rig: dict[str, Any] = {"telehand": args.telehand, "deltahand": args.deltahand, "teleop": "none"}
         if tele is not None and hand is not None and not args.no_teleop:
             limit = DEFAULT_MAX_MISMATCH_MM if args.max_mismatch is None else args.max_mismatch
-            # Relayed targets are host actions: they go into the episode as it records.
-            relay = Relay(
-                tele, hand, on_forward=lambda f: sessions[0].log_action(f.targets_um, f.host_time) if sessions else 0
-            )
+
+            def forwarded(f: Forwarded) -> None:  # relayed targets are host actions: into the episode and the view
+                if sessions:
+                    sessions[0].log_action(f.targets_um, f.host_time)
+                if view is not None:
+                    view.forwarded(f)
+
+            relay = Relay(tele, hand, on_forward=forwarded)
             follower = relay if args.relay else None
             engaged = engage(tele, hand, "relay" if args.relay else "direct", max_mismatch_mm=limit, follower=follower)
             stack.callback(engaged.stop)
@@ -93,11 +104,11 @@ def _record(args: argparse.Namespace, ui: Ui) -> int:
             calibration=tele.calibration().to_dict() if tele is not None else {},
         )
         size = parse_size(args.camera_size)
-        cams = [
-            stack.enter_context(open_camera(spec, name=name, size=size)) for name, spec in map(_camera, args.camera)
-        ]
+        cams = [stack.enter_context(open_camera(spec, name=name, size=size)) for name, spec in cameras]
         for cam in cams:
             cam.wait_first(5.0)
+            if view is not None:
+                view.attach_camera(cam)
         keys = stack.enter_context(TerminalKeys()) if sys.stdin.isatty() else None
         bar = Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"),
                        TimeRemainingColumn())  # fmt: skip

@@ -10,6 +10,7 @@ from rich.progress import BarColumn, Progress, TextColumn
 
 from .common import Subparsers, Ui, add_command
 from .render import snapshot_view
+from .view import add_view_flags, live_view
 
 
 def register(sub: Subparsers) -> None:
@@ -28,6 +29,7 @@ def register(sub: Subparsers) -> None:
     p.add_argument("--max-mismatch", type=float, default=None, help="refuse to engage beyond this, mm (default 4)")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: until Ctrl-C)")
     p.add_argument("--idle", action="store_true", help="switch the DeltaHand IDLE when stopping")
+    add_view_flags(p)
 
 
 def _teleop(args: argparse.Namespace, ui: Ui) -> int:
@@ -36,13 +38,21 @@ def _teleop(args: argparse.Namespace, ui: Ui) -> int:
     from ..link.open_board import open_board
     from ..tools.monitor import Monitor
     from ..twin import DEFAULT_MAX_MISMATCH_MM, EngageProgress, Relay, engage
+    from ..twin.engage import TwinMode
 
     limit = DEFAULT_MAX_MISMATCH_MM if args.max_mismatch is None else args.max_mismatch
     with contextlib.ExitStack() as stack:
+        view = stack.enter_context(live_view(args, "teleop"))
         tele = open_board(args.telehand, TeleHand)
         stack.callback(tele.close)
         hand = open_board(args.deltahand, DeltaHand)
         stack.callback(hand.close)
+        follower = None
+        if view is not None:
+            view.attach(tele)
+            view.attach(hand)
+            if args.relay:  # the relayed targets are the host's actions
+                follower = Relay(tele, hand, on_forward=view.forwarded)
         bar = Progress(TextColumn("engage {task.fields[phase]:<9}"), BarColumn(), TextColumn("{task.description}"))
         task = bar.add_task("", total=None, phase="link")
 
@@ -54,7 +64,8 @@ def _teleop(args: argparse.Namespace, ui: Ui) -> int:
             bar.update(task, completed=done, phase=p.phase, description=f"{p.remaining_mm:.2f} mm to go")
 
         with bar:
-            engaged = engage(tele, hand, "relay" if args.relay else "direct", max_mismatch_mm=limit, on_progress=show)
+            mode: TwinMode = "relay" if args.relay else "direct"
+            engaged = engage(tele, hand, mode, max_mismatch_mm=limit, on_progress=show, follower=follower)
         rep = engaged.report
         ui.note(f"engaged ({rep.mode}) in {rep.ramp_s:.2f} s; worst initial mismatch {rep.initial.max_abs_mm:.2f} mm")
         if rep.link is not None:
