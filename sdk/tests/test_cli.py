@@ -30,7 +30,7 @@ from tilde_sdk.sim.rig import VirtualRig, sine_pose
 from tilde_sdk.tools.monitor import BoardInfo, Monitor, connect
 
 REPO = Path(__file__).resolve().parents[2]
-COMMANDS = ("list", "info", "monitor", "calibrate", "teleop", "record", "replay", "plot", "dataset", "sim", "fuzz",
+COMMANDS = ("list", "info", "monitor", "calibrate", "teleop", "record", "replay", "plot", "view", "dataset", "sim", "fuzz",
             "flash")  # fmt: skip
 
 

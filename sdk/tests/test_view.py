@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -15,11 +16,15 @@ import numpy as np
 import pytest
 from rrd_readback import Entity, read_rrd
 
+from tilde_sdk.camera.base import Frame
 from tilde_sdk.cli import main
 from tilde_sdk.hand.kinematics import HandKinematics
+from tilde_sdk.link.subscriptions import Received
+from tilde_sdk.protocol import Message
 from tilde_sdk.protocol import messages as m
 from tilde_sdk.recorder import JOINT_STATE, SLIDERS, load_episode
 from tilde_sdk.recorder.reader import Episode
+from tilde_sdk.recorder.sources import FrameLike
 from tilde_sdk.sim.rig import VirtualRig, sine_pose
 from tilde_sdk.tools.view import LiveView, ViewLogger, open_view, view_episode
 
@@ -98,7 +103,9 @@ def test_the_logger_sends_what_it_was_given(tmp_path: Path) -> None:
     assert cam.rows == 1 and np.allclose(cam.time("host_time"), 0.25)
     assert cam.column("EncodedImage:media_type") == [["image/jpeg"]]
     jpeg = np.asarray(cam.column("EncodedImage:blob")[0][0], np.uint8)  # a blob reads back as its bytes' list
-    decoded = cv2.cvtColor(cv2.imdecode(jpeg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    bgr = cv2.imdecode(jpeg, cv2.IMREAD_COLOR)
+    assert bgr is not None
+    decoded = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     assert decoded.shape == rgb.shape and np.abs(decoded.astype(int) - rgb).mean() < 4.0
 
 
@@ -127,6 +134,61 @@ def test_an_episode_on_its_recorded_timeline(tmp_path: Path) -> None:
         "STALL: the motor pushed at full effort without moving; it is switched off",
         "STALL cleared",
     ]
+
+
+class FakeBoard:
+    """Subscriptions only, as LiveView uses a Device: the test calls the callbacks as a reader thread would."""
+
+    def __init__(self) -> None:
+        self.callbacks: dict[type[Message], list[Callable[[Received], None]]] = {}
+
+    def subscribe(self, kind: type[Message], callback: Callable[[Received], None]) -> Callable[[], None]:
+        self.callbacks.setdefault(kind, []).append(callback)
+        return lambda: self.callbacks[kind].remove(callback)
+
+    def deliver(self, host_time: float, msg: Message) -> None:
+        for cb in self.callbacks.get(type(msg), []):
+            cb(Received(host_time, 0, msg))
+
+
+class FakeCamera:
+    name, target_fps = "in_hand", 30.0
+
+    def __init__(self) -> None:
+        self.callbacks: list[Callable[[FrameLike], None]] = []
+
+    def subscribe(self, callback: Callable[[FrameLike], None]) -> Callable[[], None]:
+        self.callbacks.append(callback)
+        return lambda: self.callbacks.remove(callback)
+
+
+def test_the_live_view_sends_every_sample_once_closed(tmp_path: Path) -> None:
+    """Whatever arrived before close() is sent, the last batch too (the period here outlasts the test)."""
+    hand, tele, cam = FakeBoard(), FakeBoard(), FakeCamera()
+    origin = 10.0
+    with open_view("live", save=tmp_path / "l.rrd") as rec:
+        view = LiveView(ViewLogger(rec, origin=origin), period_s=60.0).start()
+        view.attach(hand)
+        view.attach(tele)
+        view.attach_camera(cam)
+        hand.deliver(10.0, m.Fault(fault=int(m.FaultCode.ESTOP), joint=255, fault_flags=1 << int(m.FaultCode.ESTOP)))
+        for i in range(100):
+            flags = 1 << int(m.FaultCode.ESTOP) if i >= 50 else 0
+            hand.deliver(10.0 + 0.004 * i, m.JointState(mcu_time_us=4000 * i, position_um=(i,) * 12, fault_flags=flags))
+            tele.deliver(10.0 + 0.004 * i, m.Sliders(mcu_time_us=4000 * i, joint_um=(2 * i,) * 12))
+        view.action(np.full(12, 3.0), 10.5)
+        for cb in cam.callbacks:
+            cb(Frame(np.zeros((24, 32, 3), np.uint8), 0, 10.25))
+        view.close()
+        assert not any(hand.callbacks.values()) and not cam.callbacks  # unsubscribed
+    got = read_rrd(tmp_path / "l.rrd")
+    pos = got["deltahand/joint/02/position"]
+    assert pos.rows == 100 and np.allclose(pos.scalars(), np.arange(100) / 1000.0)
+    assert np.allclose(pos.time("host_time"), 0.004 * np.arange(100)) and view.errors == 0
+    assert np.allclose(got["telehand/joint/02/slider"].scalars(), 2 * np.arange(100) / 1000.0)
+    assert got["deltahand/joint/02/action"].rows == 1 and got["camera/in_hand"].rows == 1
+    assert [row[0] for row in got["deltahand/faults"].column("TextLog:text")] == ["ESTOP: emergency stop requested"]
+    assert "telehand/joint/00/position" not in got  # each message to its board's entities
 
 
 def test_without_rerun_the_view_names_the_extra(

@@ -18,19 +18,25 @@ import threading
 import time
 from collections.abc import Callable
 from types import TracebackType
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from ...link.device import Device
 from ...link.subscriptions import Received
+from ...protocol import Message
 from ...protocol import messages as m
 from ...recorder.sources import CameraLike, FrameLike
 from ...twin.relay import Forwarded
 from .logger import ViewLogger
 
 log = logging.getLogger(__name__)
+
+
+class Board(Protocol):
+    """What the view needs of a board: a `Device` (DeltaHand, TeleHand) has it."""
+
+    def subscribe(self, kind: type[Message], callback: Callable[[Received], None]) -> Callable[[], None]: ...
 
 
 class LiveView:
@@ -49,7 +55,7 @@ class LiveView:
         self.errors = 0  # batches Rerun refused (logged)
 
     # ---- sources -----------------------------------------------------------------------
-    def attach(self, dev: Device) -> None:
+    def attach(self, dev: Board) -> None:
         """A board: its JOINT_STATE and FAULT (DeltaHand) or SLIDERS (TeleHand) from now on."""
         for kind in (m.JointState, m.Sliders, m.Fault):
             self._unsubscribe.append(dev.subscribe(kind, self._on_message))
