@@ -355,8 +355,18 @@ def test_cli_run_on_the_virtual_hand(tmp_path: Path) -> None:
     with VirtualDeltaHand(mode="realtime") as sim:
         rc = main([
             "run", "--checkpoint", str(tmp_path / "run"), "--deltahand", sim.host, "--camera", "in_hand=virtual",
-            "--duration", "1.5", "--log", str(log), "--threads", "1",
+            "--duration", "1.5", "--log", str(log), "--threads", "1", "--view-save", str(tmp_path / "run.rrd"),
         ])  # fmt: skip
     assert rc == 0
     stop = open_log(log)[-1]
     assert stop["event"] == "stop" and stop["reason"] == "duration" and stop["held"] and stop["stats"]["sends"] > 30
+    # --view: the policy's targets as every joint's action series (one row per send), the joints, its camera.
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = {}
+    for chunk in RrdReader(tmp_path / "run.rrd").stream().to_chunks():
+        if not chunk.is_static:
+            rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    assert all(rows[f"/deltahand/joint/{j:02d}/action"] == stop["stats"]["sends"] for j in range(12)), rows
+    assert rows["/deltahand/joint/11/position"] > 250 and rows["/deltahand/fingertips"] > 30
+    assert rows["/camera/in_hand"] > 10

@@ -30,8 +30,8 @@ from tilde_sdk.sim.rig import VirtualRig, sine_pose
 from tilde_sdk.tools.monitor import BoardInfo, Monitor, connect
 
 REPO = Path(__file__).resolve().parents[2]
-COMMANDS = ("list", "info", "monitor", "calibrate", "teleop", "record", "replay", "plot", "view", "dataset", "sim", "fuzz",
-            "flash")  # fmt: skip
+COMMANDS = ("list", "info", "monitor", "calibrate", "teleop", "record", "replay", "plot", "view", "dataset", "sim",
+            "fuzz", "flash")  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -116,6 +116,7 @@ def test_an_episode_on_its_recorded_timeline(tmp_path: Path) -> None:
     rows = joint_rows(120, 50.2, 1_000_000)
     js["host_time"], js["mcu_time_us"], js["fault_flags"] = rows["host_time"], rows["mcu_us"], rows["fault_flags"]
     js["position_um"], js["target_um"] = rows["position_mm"] * 1000, rows["target_mm"] * 1000
+    js["fault_flags"][:10] |= 1 << int(m.FaultCode.WATCHDOG)  # latched before the episode began, then cleared
     sl = np.zeros(300, SLIDERS.dtype)
     sl["host_time"], sl["mcu_time_us"] = 50.0 + 0.001 * np.arange(300), 7_000 + 1000 * np.arange(300)
     sl["joint_um"] = 12_345
@@ -130,10 +131,14 @@ def test_an_episode_on_its_recorded_timeline(tmp_path: Path) -> None:
     assert pos.rows == 120 and np.allclose(pos.time("host_time"), js["host_time"] - 50.0)
     assert np.allclose(pos.scalars(), js["position_um"][:, 7] / 1000.0)
     assert np.allclose(got["telehand/joint/00/slider"].scalars(), 12.345)
-    assert [row[0] for row in got["deltahand/faults"].column("TextLog:text")] == [
+    faults = got["deltahand/faults"]
+    assert [row[0] for row in faults.column("TextLog:text")] == [
+        "WATCHDOG: no valid target arrived within the watchdog time (already latched)",
+        "WATCHDOG cleared",
         "STALL: the motor pushed at full effort without moving; it is switched off",
         "STALL cleared",
     ]
+    assert np.allclose(faults.time("host_time"), js["host_time"][[0, 10, 30, 90]] - 50.0)
 
 
 class FakeBoard:

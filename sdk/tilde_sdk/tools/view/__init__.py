@@ -19,6 +19,9 @@ except ImportError as exc:  # the CLIs turn this into their missing-package exit
     raise ImportError(EXTRA_HINT, name="rerun") from exc
 
 import contextlib  # noqa: E402
+import logging  # noqa: E402
+import shutil  # noqa: E402
+import sys  # noqa: E402
 from collections.abc import Iterator, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -27,6 +30,7 @@ from .live import LiveView  # noqa: E402
 from .logger import ViewLogger, blueprint  # noqa: E402
 
 APPLICATION = "tilde"
+log = logging.getLogger(__name__)
 
 __all__ = ["EXTRA_HINT", "LiveView", "ViewLogger", "blueprint", "episode_origin", "open_view", "view_episode"]
 
@@ -43,13 +47,18 @@ def open_view(
     sinks: list[rr.FileSink | rr.GrpcSink] = []
     if save is not None:
         sinks.append(rr.FileSink(str(save)))
-    if spawn:
-        rec.spawn(connect=False)
+    if spawn:  # the viewer is rerun-sdk's `rerun` script: on PATH, or beside this Python when not activated
+        beside = Path(sys.executable).with_name("rerun")
+        exe = shutil.which("rerun") or (str(beside) if beside.exists() else None)
+        rr.spawn(connect=False, executable_path=exe, recording=rec)
         sinks.append(rr.GrpcSink())
     rec.set_sinks(*sinks, default_blueprint=blueprint(cameras))
     rec.send_recording_name(name)
     try:
         yield rec
     finally:
-        rec.flush()
+        try:
+            rec.flush()
+        except RuntimeError as exc:  # e.g. a viewer that never came up (no display): the command's work stands
+            log.warning("tilde view: not everything reached the viewer (%s)", exc)
         rec.disconnect()

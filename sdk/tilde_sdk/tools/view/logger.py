@@ -8,7 +8,8 @@ Entities (one definition, used by the live view and by `view_episode` alike):
     telehand/joint/JJ/slider      SLIDERS calibrated value for DeltaHand joint JJ, mm
     deltahand/fingertips          FK of the measured joints: 4 points (finger 0..3), mm, hand frame
     telehand/fingertips           FK of the sliders (the TeleHand is the hand's kinematic twin)
-    deltahand/faults              a text entry per fault latched (ERROR) or cleared (INFO)
+    deltahand/faults              a text entry per fault latched (ERROR; "already latched" at the first
+                                  sample) or cleared (INFO)
     camera/NAME                   the camera's frames (JPEG)
 
 Timelines: `host_time`, on every entity, is the host's receive time (time.monotonic() when the
@@ -113,7 +114,7 @@ class ViewLogger:
         self.tip_hz = tip_hz
         self._unwrap = {b: _Unwrap() for b in BOARDS}
         self._tip_bucket = dict.fromkeys(BOARDS, -(1 << 62))
-        self._flags = 0
+        self._flags: int | None = None  # the last fault bits seen; None before the first sample
         self._fault_msgs: dict[int, m.Fault] = {}
         self._styled: set[str] = set()
 
@@ -218,7 +219,8 @@ class ViewLogger:
         )
 
     def _faults(self, t: F64, clock: F64, flags: npt.NDArray[np.int64]) -> None:
-        prev = np.concatenate([[self._flags], flags[:-1]])
+        first = self._flags is None  # faults latched at the first sample are "already latched"
+        prev = np.concatenate([[self._flags or 0], flags[:-1]])
         rows, texts, levels = [], [], []
         for i in np.flatnonzero(flags != prev):
             now, before = int(flags[i]), int(prev[i])
@@ -226,7 +228,7 @@ class ViewLogger:
                 bit = 1 << int(code)
                 if code and now & bit and not before & bit:
                     rows.append(i)
-                    texts.append(str(self._report(code)))
+                    texts.append(str(self._report(code)) + (" (already latched)" if first and i == 0 else ""))
                     levels.append(rr.TextLogLevel.ERROR)
                 elif code and before & bit and not now & bit:
                     rows.append(i)
