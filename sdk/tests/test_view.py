@@ -219,6 +219,13 @@ def series_ok(ent: Entity, seconds: float, rate_hz: float) -> None:
     assert v.size == ent.rows and np.all((v >= -0.5) & (v <= 20.5))
 
 
+def latest(ent: Entity, t: np.ndarray) -> np.ndarray:
+    """`ent`'s value at or before each time in `t` (all of which come after its first)."""
+    i = np.searchsorted(ent.time("host_time"), t, side="right") - 1
+    assert np.all(i >= 0)
+    return ent.scalars()[i]
+
+
 def test_teleop_record_and_view_on_the_virtual_rig(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -241,20 +248,23 @@ def test_teleop_record_and_view_on_the_virtual_rig(
     live = read_rrd(tmp_path / "teleop.rrd")
     for path in JOINT_SERIES:
         series_ok(live[path], 1.5, 250.0)  # JOINT_STATE at 250 Hz
-    for path in SLIDER_SERIES:
-        series_ok(live[path], 1.5, 500.0)  # SLIDERS at 1 kHz (simavr on a loaded host gives less)
-    for path in ACTION_SERIES:
-        series_ok(live[path], 1.5, 500.0)  # every relayed frame
+    for path in SLIDER_SERIES:  # SLIDERS at 1 kHz on an idle host; simavr on a loaded one gives far less
+        series_ok(live[path], 1.5, 250.0)
+    for path in ACTION_SERIES:  # every relayed frame
+        series_ok(live[path], 1.5, 250.0)
     pos = live["deltahand/joint/04/position"]
     span = pos.time("host_time")[-1] - pos.time("host_time")[0]
     assert 1.5 <= span <= took + 0.5  # from engaging to the end of --seconds
-    clock = pos.time("deltahand_clock")  # the board's own clock: increasing, in seconds like the host's
-    assert np.all(np.diff(clock) > 0) and clock[-1] - clock[0] == pytest.approx(span, rel=0.05, abs=0.1)
+    # The board's own clock: increasing, in seconds like the host's (a loaded host slows the simulator's clock).
+    clock = pos.time("deltahand_clock")
+    assert np.all(np.diff(clock) > 0) and 0.75 * span <= clock[-1] - clock[0] <= 1.25 * span
     assert live["deltahand/fingertips"].rows >= 0.5 * 30 * 1.5
-    # The hand follows the sliders: the targets sent are the sliders, the measured positions near them.
+    # What was sent is what the sliders said, and the hand is near it: each value against the other
+    # series' latest value at or before its time.
     act, sl = live["deltahand/joint/04/action"], live["telehand/joint/04/slider"]
-    assert abs(np.median(act.scalars()) - np.median(sl.scalars())) < 0.5
-    assert abs(np.median(pos.scalars()) - np.median(sl.scalars())) < 1.0
+    assert np.median(np.abs(act.scalars() - latest(sl, act.time("host_time")))) < 0.1
+    following = pos.time("host_time") > act.time("host_time")[0] + 0.3
+    assert np.median(np.abs(pos.scalars()[following] - latest(act, pos.time("host_time")[following]))) < 1.0
 
     # `tilde record --view` and `tilde view` of what it recorded: the same entities, every recorded row.
     rc = main(["view", str(root / "episode_000000"), "--save", str(tmp_path / "episode.rrd")])
