@@ -4,6 +4,8 @@
 #   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
 #   make sim-boards    only the virtual rig's binaries (virtual DeltaHand, simavr harness, Mega image): what demo builds
 #   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
+#   make lerobot-test  the LeRobot export against the real LeRobot (merge, load); not part of `make test`:
+#                      it makes LEROBOT_VENV (default .lerobot-venv, ~5.4 GB) with LEROBOT_PYTHON (3.12+)
 #   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger;
 #                      TASK block_slide, cap_twist or shape_insert
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
@@ -20,6 +22,7 @@ B ?= all
 BENCH_GROUPS := protocol telehand deltahand sdk policy world
 
 .PHONY: deps setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
+        lerobot-test \
         $(addprefix bench-,$(BENCH_GROUPS))
 
 # The jobs that need no cross compilers (no M0 image, no fuzzer) install less.
@@ -49,7 +52,7 @@ check-generated: setup
 	$(PY) -m tools.protogen --check
 
 lint: setup
-	$(PY) -m ruff check sdk tools bench hil policy examples
+	$(PY) -m ruff check sdk tools bench hil policy examples integrations
 	$(PY) -m mypy
 
 native: setup
@@ -123,6 +126,18 @@ demo: setup sim-boards
 
 demo-sdk: native avr-images
 	$(PY) -m tilde_sdk.tools.demo
+
+# LeRobot in a venv of its own (Python 3.12+, torch < 2.12): integrations/lerobot/requirements.txt pins it.
+# The tests run the project's venv as a subprocess to write the Tilde export they check.
+LEROBOT_VENV ?= .lerobot-venv
+LEROBOT_PYTHON ?= python3.12
+$(LEROBOT_VENV)/.stamp: integrations/lerobot/requirements.txt integrations/lerobot/constraints.txt
+	$(LEROBOT_PYTHON) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/python -m pip install -q -r integrations/lerobot/requirements.txt
+	touch $@
+
+lerobot-test: setup $(LEROBOT_VENV)/.stamp
+	TILDE_PY=$(CURDIR)/$(PY) $(LEROBOT_VENV)/bin/python -m pytest -q -p no:cacheprovider integrations/lerobot/tests
 
 STUDY ?= all
 TASK ?= block_slide

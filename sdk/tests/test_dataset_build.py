@@ -4,7 +4,8 @@ Synthetic episodes (written in the recorder's own format) carry streams at 250, 
 50 and 30 Hz with jitter; each sample encodes its own index, so the expected pick
 at every tick is computed here independently (a plain loop over the samples) and
 compared with what the build chose. One test builds from a real recording of the
-virtual DeltaHand. `write_episode` is shared with test_lerobot_export.py.
+virtual DeltaHand. `write_episode` is shared with test_lerobot_export.py and
+integrations/lerobot/tests/make_tilde_dataset.py.
 """
 
 from __future__ import annotations

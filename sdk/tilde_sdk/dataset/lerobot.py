@@ -6,14 +6,17 @@
     meta/episodes/chunk-000/file-000.parquet   one row per episode: length, tasks,
                                          dataset_from/to_index, file indices, video
                                          from/to timestamps, stats/<feature>/<stat>
-    data/chunk-000/file-000.parquet      one row per frame: timestamp, frame_index,
-                                         episode_index, index, task_index,
-                                         observation.state, action
+    data/chunk-000/file-000.parquet      one row per frame (a row group per episode):
+                                         observation.state, action, timestamp,
+                                         frame_index, episode_index, index, task_index
     videos/observation.images.<cam>/chunk-000/file-000.mp4   every episode, in order
 
-The export writes a single chunk and file per kind, whatever its size: LeRobot
-finds each episode through its episodes row. Frames are the replay buffer's ticks,
-so fps is its build rate (which must be a whole number).
+Everything is laid out as LeRobot 0.6.1 writes it (LeRobotDataset.create, add_frame,
+save_episode), so that LeRobot can merge an export with datasets it wrote itself:
+the same columns, types and stats shapes, the same video info keys. The export
+writes a single chunk and file per kind, whatever its size: LeRobot finds each
+episode through its episodes row. Frames are the replay buffer's ticks, so fps is
+its build rate (which must be a whole number).
 """
 
 from __future__ import annotations
@@ -32,7 +35,7 @@ import pyarrow.parquet as pq
 
 from . import stats as st
 from .replay_buffer import ReplayBuffer
-from .video import Mp4Writer
+from .video import CODEC, PIX_FMT, PRESET, Mp4Writer
 
 CODEBASE_VERSION = "v3.0"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
@@ -53,7 +56,6 @@ class LeRobotExportConfig:
     robot_type: str = "tilde_deltahand"
     crf: int = 18  # H.264 quality: lower is better and bigger
     gop: int = 2
-    image_stats_frames: int = 100  # frames per episode sampled for image stats
     overwrite: bool = False
 
 
@@ -101,7 +103,31 @@ def _tasks_table(tasks: Sequence[str]) -> pa.Table:
     return table.replace_schema_metadata({b"pandas": json.dumps(pandas_meta).encode()})
 
 
-def _features(fps: int, cams: dict[str, tuple[int, int, int]]) -> dict[str, Any]:
+def _video_info(fps: int, h: int, w: int, c: int, cfg: LeRobotExportConfig) -> dict[str, Any]:
+    """A video feature's info as LeRobot writes it: get_video_info (lerobot/datasets/video_utils.py)
+    probes the stream, then adds the encoder's settings (VideoEncoderConfig's fields as video.<name>)
+    and is_depth_map, which replaced the legacy video.is_depth_map. aggregate_datasets refuses to
+    merge features whose info differs outside the encoder's keys."""
+    return {
+        "video.height": h,
+        "video.width": w,
+        "video.codec": CODEC,
+        "video.pix_fmt": PIX_FMT,
+        "video.fps": fps,
+        "video.channels": c,
+        "has_audio": False,
+        "video.g": cfg.gop,
+        "video.crf": cfg.crf,
+        "video.preset": PRESET,
+        "video.fast_decode": 0,
+        "video.video_backend": "pyav",
+        "video.extra_options": {},
+        "is_depth_map": False,
+    }
+
+
+def _features(fps: int, cams: dict[str, tuple[int, int, int]], cfg: LeRobotExportConfig) -> dict[str, Any]:
+    """info.json's features, in LeRobot's order: the dataset's own, then its index features."""
     features: dict[str, Any] = {
         "observation.state": {"dtype": "float32", "shape": [12], "names": JOINT_NAMES},
         "action": {"dtype": "float32", "shape": [12], "names": JOINT_NAMES},
@@ -111,20 +137,17 @@ def _features(fps: int, cams: dict[str, tuple[int, int, int]]) -> dict[str, Any]
             "dtype": "video",
             "shape": [h, w, c],
             "names": ["height", "width", "channels"],
-            "info": {
-                "video.fps": fps,
-                "video.height": h,
-                "video.width": w,
-                "video.channels": c,
-                "video.codec": "h264",
-                "video.pix_fmt": "yuv420p",
-                "video.is_depth_map": False,
-                "has_audio": False,
-            },
+            "info": _video_info(fps, h, w, c, cfg),
         }
     for name, dtype in INDEX_FEATURES.items():
         features[name] = {"dtype": dtype, "shape": [1], "names": None}
     return features
+
+
+def _nested_list(kind: pa.DataType, ndim: int) -> pa.DataType:
+    for _ in range(ndim):
+        kind = pa.list_(kind)
+    return kind
 
 
 def _video_key(cam: str) -> str:
@@ -155,16 +178,19 @@ class _Export:
         rb, lengths = self.rb, self.lengths
         task_of_ep = np.array([self.tasks.index(t) for t in self.ep_tasks], dtype=np.int64)
         cols: dict[str, npt.NDArray[Any]] = {
+            "observation.state": np.asarray(rb["state"][:], dtype=np.float32),
+            "action": np.asarray(rb["action"][:], dtype=np.float32),
             "timestamp": np.concatenate([np.arange(n) / self.fps for n in lengths]).astype(np.float32),
             "frame_index": np.concatenate([np.arange(n) for n in lengths]).astype(np.int64),
             "episode_index": np.repeat(np.arange(rb.n_episodes, dtype=np.int64), lengths),
             "index": np.arange(rb.n_steps, dtype=np.int64),
             "task_index": np.repeat(task_of_ep, lengths),
-            "observation.state": np.asarray(rb["state"][:], dtype=np.float32),
-            "action": np.asarray(rb["action"][:], dtype=np.float32),
         }
-        arrays = {k: _vectors(v) if v.ndim == 2 else pa.array(v) for k, v in cols.items()}
-        pq.write_table(pa.table(arrays), self._path(DATA_PATH))
+        table = pa.table({k: _vectors(v) if v.ndim == 2 else pa.array(v) for k, v in cols.items()})
+        # A row group per episode, as LeRobot's writer leaves them (one write per save_episode).
+        with pq.ParquetWriter(self._path(DATA_PATH), table.schema) as writer:
+            for lo, n in zip(self.starts, lengths, strict=True):
+                writer.write_table(table.slice(int(lo), int(n)))
         for i, (lo, n) in enumerate(zip(self.starts, lengths, strict=True)):
             self.ep_stats[i] = {k: st.feature_stats(v[lo : lo + n]) for k, v in cols.items()}
         return cols
@@ -183,7 +209,7 @@ class _Export:
                     for lo in range(sl.start, sl.stop, 256):
                         for frame in np.asarray(images[lo : min(lo + 256, sl.stop)]):
                             mp4.write(frame)
-                    rows = st.sample_rows(int(self.lengths[i]), cfg.image_stats_frames) + sl.start
+                    rows = st.sample_rows(int(self.lengths[i])) + sl.start
                     sample = np.asarray(images.get_orthogonal_selection((rows,)), dtype=np.uint8)
                     self.ep_stats[i][_video_key(cam)] = st.image_stats(sample)
 
@@ -205,36 +231,43 @@ class _Export:
             cols[f"{key}/file_index"] = zeros
             cols[f"{key}/from_timestamp"] = pa.array(self.starts / self.fps, pa.float64())
             cols[f"{key}/to_timestamp"] = pa.array(rb.episode_ends / self.fps, pa.float64())
+        # Each stat keeps its shape, (3, 1, 1) for images: LeRobot's save_episode stores
+        # stat.tolist() (dataset_metadata.py, _flush_metadata_buffer), and pandas cannot
+        # concatenate a flat column with a nested one when LeRobot merges.
+        for feature in _features(self.fps, self.cams, self.cfg):
+            for stat in st.STAT_NAMES:
+                values = [np.asarray(s[feature][stat]) for s in self.ep_stats]
+                kind = _nested_list(pa.int64() if stat == "count" else pa.float64(), values[0].ndim)
+                cols[f"stats/{feature}/{stat}"] = pa.array([v.tolist() for v in values], kind)
         cols["meta/episodes/chunk_index"] = zeros
         cols["meta/episodes/file_index"] = zeros
-        for feature in self.ep_stats[0]:
-            for stat in st.STAT_NAMES:
-                kind = pa.int64() if stat == "count" else pa.float64()
-                values = [np.asarray(s[feature][stat]).reshape(-1).tolist() for s in self.ep_stats]
-                cols[f"stats/{feature}/{stat}"] = pa.array(values, pa.list_(kind))
         pq.write_table(pa.table(cols), self._path(EPISODES_PATH))
         pq.write_table(_tasks_table(self.tasks), self._path("meta/tasks.parquet"))
 
     def meta(self, cols: dict[str, npt.NDArray[Any]]) -> None:
-        stats = {k: st.to_json(st.feature_stats(v)) for k, v in cols.items()}
-        for cam in self.cams:
-            stats[_video_key(cam)] = st.to_json(st.aggregate([s[_video_key(cam)] for s in self.ep_stats]))
+        features = _features(self.fps, self.cams, self.cfg)
+        stats: dict[str, Any] = {}
+        for key in features:
+            if key in cols:
+                stats[key] = st.to_json(st.feature_stats(cols[key]))
+            else:
+                stats[key] = st.to_json(st.aggregate([s[key] for s in self.ep_stats]))
         self._path("meta/stats.json").write_text(json.dumps(stats, indent=4))
         rb = self.rb
-        info = {
+        info = {  # LeRobot's DatasetInfo, its keys in its order (lerobot/datasets/utils.py)
             "codebase_version": CODEBASE_VERSION,
-            "robot_type": self.cfg.robot_type,
+            "fps": self.fps,
+            "features": features,
             "total_episodes": rb.n_episodes,
             "total_frames": rb.n_steps,
             "total_tasks": len(self.tasks),
             "chunks_size": 1000,
             "data_files_size_in_mb": 100,
-            "video_files_size_in_mb": 500,
-            "fps": self.fps,
-            "splits": {"train": f"0:{rb.n_episodes}"},
+            "video_files_size_in_mb": 200,
             "data_path": DATA_PATH,
             "video_path": VIDEO_PATH if self.cams else None,
-            "features": _features(self.fps, self.cams),
+            "robot_type": self.cfg.robot_type,
+            "splits": {"train": f"0:{rb.n_episodes}"},
         }
         self._path("meta/info.json").write_text(json.dumps(info, indent=4))
 

@@ -2,7 +2,9 @@
 
 Each feature gets min, max, mean, std, count and the quantiles q01, q10, q50, q90,
 q99, per dimension. Images get them per channel over values scaled to [0, 1],
-shaped (3, 1, 1) as LeRobot keeps them.
+shaped (3, 1, 1), from the frames LeRobot would sample, downsampled as LeRobot
+does (lerobot/datasets/compute_stats.py: sample_indices, auto_downsample_height_width,
+compute_episode_stats). Quantiles are exact here where LeRobot's come from a histogram.
 """
 
 from __future__ import annotations
@@ -34,13 +36,13 @@ def feature_stats(values: npt.NDArray[Any]) -> dict[str, npt.NDArray[Any]]:
 
 
 def image_stats(frames: npt.NDArray[np.uint8]) -> dict[str, npt.NDArray[Any]]:
-    """Per-channel stats of (N, H, W, 3) uint8 frames, in [0, 1], shaped (3, 1, 1)."""
-    n = len(frames)
-    step = max(1, max(frames.shape[1:3]) // 96)  # subsampled, as LeRobot does: the stats barely move
+    """Per-channel stats of (N, H, W, 3) uint8 frames, in [0, 1], shaped (3, 1, 1); count is N."""
+    h, w = frames.shape[1:3]
+    step = 1 if max(h, w) < 300 else int(max(h, w) / 150)  # LeRobot's auto_downsample_height_width
     pixels = frames[:, ::step, ::step].reshape(-1, frames.shape[-1]).astype(np.float64) / 255.0
     stats = feature_stats(pixels)
     out = {k: v.reshape(-1, 1, 1) for k, v in stats.items() if k != "count"}
-    out["count"] = np.array([n], dtype=np.int64)
+    out["count"] = np.array([len(frames)], dtype=np.int64)
     return out
 
 
@@ -48,11 +50,11 @@ def to_json(stats: dict[str, npt.NDArray[Any]]) -> dict[str, Any]:
     return {k: v.tolist() for k, v in stats.items()}
 
 
-def sample_rows(n: int, most: int) -> npt.NDArray[np.int64]:
-    """Up to `most` row indices spread evenly over n rows (images are too many to read all)."""
-    if n <= most:
-        return np.arange(n, dtype=np.int64)
-    return np.unique(np.linspace(0, n - 1, most).round().astype(np.int64))
+def sample_rows(n: int) -> npt.NDArray[np.int64]:
+    """The frames of an n-frame episode that LeRobot reads for image stats (its sample_indices):
+    every frame up to 100, then n**0.75 of them (at least 100, at most 10000), evenly spread."""
+    count = n if n < 100 else max(100, min(int(n**0.75), 10_000))
+    return np.round(np.linspace(0, n - 1, count)).astype(np.int64)
 
 
 def aggregate(parts: list[dict[str, npt.NDArray[Any]]]) -> dict[str, npt.NDArray[Any]]:

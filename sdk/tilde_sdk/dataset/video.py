@@ -5,10 +5,18 @@ from __future__ import annotations
 from fractions import Fraction
 from pathlib import Path
 from types import TracebackType
+from typing import Final
 
 import av
 import numpy as np
 import numpy.typing as npt
+
+# What the MP4s hold, as LeRobot's info.json names it: the stream's codec (libx264 writes H.264),
+# pixel format and the x264 preset.
+CODEC: Final = "h264"
+ENCODER: Final = "libx264"  # Final keeps the literal type, which PyAV's add_stream overloads on
+PIX_FMT: Final = "yuv420p"
+PRESET: Final = "medium"
 
 
 class Mp4Writer:
@@ -24,12 +32,12 @@ class Mp4Writer:
         self.width, self.height = width, height
         self.frames = 0
         self._container = av.open(str(path), mode="w")
-        self._stream = self._container.add_stream("libx264", rate=fps)
+        self._stream = self._container.add_stream(ENCODER, rate=fps)
         self._closed = False
         self._stream.width, self._stream.height = width, height
-        self._stream.pix_fmt = "yuv420p"
+        self._stream.pix_fmt = PIX_FMT
         self._stream.time_base = Fraction(1, fps)
-        self._stream.options = {"crf": str(crf), "g": str(gop), "preset": "medium"}
+        self._stream.options = {"crf": str(crf), "g": str(gop), "preset": PRESET}
 
     def write(self, rgb: npt.NDArray[np.uint8]) -> None:
         if rgb.shape != (self.height, self.width, 3) or rgb.dtype != np.uint8:
