@@ -4,8 +4,10 @@
 #   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
 #   make sim-boards    only the virtual rig's binaries (virtual DeltaHand, simavr harness, Mega image): what demo builds
 #   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
-#   make lerobot-test  the LeRobot export against the real LeRobot (merge, load); not part of `make test`:
-#                      it makes LEROBOT_VENV (default .lerobot-venv, ~5.4 GB) with LEROBOT_PYTHON (3.12+)
+#   make lerobot-test  the LeRobot export (merge, load) and the LeRobot plugins (robot, teleoperator, env;
+#                      lerobot-teleoperate/record/train/eval, async inference) against the real LeRobot, on the
+#                      virtual rig; not part of `make test`: it makes LEROBOT_VENV (default .lerobot-venv,
+#                      ~5.6 GB) with LEROBOT_PYTHON (3.12+); LEROBOT_TEST_ARGS='-m "not slow"' skips the commands
 #   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger;
 #                      TASK block_slide, cap_twist or shape_insert
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
@@ -127,17 +129,25 @@ demo: setup sim-boards
 demo-sdk: native avr-images
 	$(PY) -m tilde_sdk.tools.demo
 
-# LeRobot in a venv of its own (Python 3.12+, torch < 2.12): integrations/lerobot/requirements.txt pins it.
-# The tests run the project's venv as a subprocess to write the Tilde export they check.
+# LeRobot in a venv of its own (Python 3.12+, torch < 2.12): integrations/lerobot/requirements.txt pins it,
+# with this checkout's SDK and the three plugins (robot, teleoperator, env) installed editable into it.
+# The tests run the project's venv as a subprocess to write the Tilde export they check, and the virtual
+# rig (sim-boards) for the plugins. LEROBOT_TEST_ARGS='-m "not slow"' skips LeRobot's commands end to end.
 LEROBOT_VENV ?= .lerobot-venv
 LEROBOT_PYTHON ?= python3.12
-$(LEROBOT_VENV)/.stamp: integrations/lerobot/requirements.txt integrations/lerobot/constraints.txt
+LEROBOT_TEST_ARGS ?=
+LEROBOT_PLUGINS := integrations/lerobot/robot integrations/lerobot/teleoperator integrations/lerobot/env
+$(LEROBOT_VENV)/.stamp: integrations/lerobot/requirements.txt integrations/lerobot/constraints.txt \
+                        sdk/pyproject.toml $(addsuffix /pyproject.toml,$(LEROBOT_PLUGINS))
 	$(LEROBOT_PYTHON) -m venv $(LEROBOT_VENV)
 	$(LEROBOT_VENV)/bin/python -m pip install -q -r integrations/lerobot/requirements.txt
+	$(LEROBOT_VENV)/bin/python -m pip install -q -c integrations/lerobot/constraints.txt -e 'sdk[world]' \
+		$(addprefix -e ,$(LEROBOT_PLUGINS))
 	touch $@
 
-lerobot-test: setup $(LEROBOT_VENV)/.stamp
-	TILDE_PY=$(CURDIR)/$(PY) $(LEROBOT_VENV)/bin/python -m pytest -q -p no:cacheprovider integrations/lerobot/tests
+lerobot-test: setup sim-boards $(LEROBOT_VENV)/.stamp
+	TILDE_PY=$(CURDIR)/$(PY) $(LEROBOT_VENV)/bin/python -m pytest -q -p no:cacheprovider $(LEROBOT_TEST_ARGS) \
+		integrations/lerobot/tests
 
 STUDY ?= all
 TASK ?= block_slide
