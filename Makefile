@@ -7,7 +7,7 @@
 #   make lerobot-test  the LeRobot export (merge, load) and the LeRobot plugins (robot, teleoperator, env;
 #                      lerobot-teleoperate/record/train/eval, async inference) against the real LeRobot, on the
 #                      virtual rig; not part of `make test`: it makes LEROBOT_VENV (default .lerobot-venv,
-#                      ~5.6 GB) with LEROBOT_PYTHON (3.12+); LEROBOT_TEST_ARGS='-m "not slow"' skips the commands
+#                      ~5.8 GB) with LEROBOT_PYTHON (3.12+); LEROBOT_TEST_ARGS='-m "not slow"' skips the commands
 #   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger;
 #                      TASK block_slide, cap_twist or shape_insert
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
