@@ -263,7 +263,10 @@ srv.SendPolicyInstructions(services_pb2.PolicySetup(data=pickle.dumps(cfg)), Ctx
 raw = {{**dict.fromkeys(JOINT_NAMES, 10.0), "in_hand": np.zeros(({H}, {W}, 3), np.uint8), "task": "t"}}
 srv._predict_action_chunk(TimedObservation(timestamp=time.time(), observation=raw, timestep=0))
 """
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ))
+    # cwd: LeRobot's server writes a logs/ folder where it runs
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ), cwd=diffusion.parent
+    )
     if proc.returncode != 0 and "assert n_obs_steps == self.config.n_obs_steps" in proc.stderr:
         pytest.xfail("LeRobot 0.6.1's async server cannot run diffusion (n_obs_steps assertion)")
     assert proc.returncode == 0, tail(proc.stderr)
