@@ -1,18 +1,30 @@
 """The training loop: AdamW, cosine-with-warmup LR, EMA weights, validation, checkpoints, resume, DDP.
 
 Runs unchanged under ``torchrun``: when RANK / WORLD_SIZE / LOCAL_RANK are set the process group
-is initialised (gloo on CPU, nccl on CUDA), the loss module is wrapped in DistributedDataParallel,
-every rank reads its own DistributedSampler shard and only rank 0 writes checkpoints and logs.
+is initialised (gloo on CPU, nccl on CUDA), the loss module is wrapped in DistributedDataParallel
+(every rank starts from rank 0's weights; gradients are averaged over ranks), every rank reads its
+own DistributedSampler shard and only rank 0 writes checkpoints and logs.
+
+N ranks with batch B train like one process with batch N*B: the shards of a global batch are
+exactly the samples of the one-process batch (same (seed, epoch) permutation), each sample's
+augmentation is drawn from torch's generator seeded by (seed, epoch, sample index), not from the
+stream of whichever rank reads it, and the mean of the ranks' mean losses is the mean over the
+global batch. What stays per rank is the randomness a policy draws inside ``compute_loss``
+(diffusion noise and timesteps), seeded by (seed + rank), and the order of float reductions
+(policy/tests/test_ddp.py). This holds when the number of training windows is a multiple of N;
+otherwise DistributedSampler repeats a few samples at the end of each epoch so every rank gets as many.
 
 Exact resume: the sampler order is a pure function of (seed, epoch), a resumed run skips the
 batches already consumed in its epoch, and the global RNG states are restored from the checkpoint,
 so N steps + checkpoint + M resumed steps gives bitwise the weights of N+M straight steps
-(single process; with ``num_workers > 0`` worker RNG streams restart at the resumed epoch).
+(single process). A checkpoint resumes under another layout (ranks x batch) with the same global
+batch: the same samples follow; ranks other than 0 re-seed their ``compute_loss`` stream.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import math
 import os
@@ -136,17 +148,56 @@ class _LossModule(nn.Module):
 # -------------------------------------------------------------------------------------------- data
 
 
-class _SkipSampler(Sampler[int]):
-    """A fixed index list with the first `skip` entries dropped (mid-epoch resume)."""
+class _SkipSampler(Sampler[tuple[int, int]]):
+    """(epoch, index) for a fixed index list with the first `skip` entries dropped (mid-epoch resume)."""
 
-    def __init__(self, indices: Sequence[int], skip: int) -> None:
-        self.indices = list(indices)[skip:]
+    def __init__(self, indices: Sequence[int], skip: int, epoch: int = 0) -> None:
+        self.indices = [(epoch, int(i)) for i in list(indices)[skip:]]
+
+    def __iter__(self) -> Iterator[tuple[int, int]]:
+        return iter(self.indices)
+
+    def __len__(self) -> int:
+        return len(self.indices)
+
+
+class _ShardSampler(Sampler[int]):
+    """Every world_size-th index from `rank`, in order, without DistributedSampler's padding
+    (validation: each sample counted once, so the loss is the one-process one)."""
+
+    def __init__(self, n: int, rank: int, world_size: int) -> None:
+        self.indices = list(range(rank, n, world_size))
 
     def __iter__(self) -> Iterator[int]:
         return iter(self.indices)
 
     def __len__(self) -> int:
         return len(self.indices)
+
+
+def sample_seed(seed: int, epoch: int, index: int) -> int:
+    """The seed of training sample `index`'s draws in `epoch` (a 63-bit hash of the three)."""
+    digest = hashlib.blake2b(f"{seed}:{epoch}:{index}".encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little") & (2**63 - 1)
+
+
+class _SampleSeeded(Dataset[Batch]):
+    """Item (epoch, i) is ``dataset[i]`` drawn with torch's global generator seeded by
+    `sample_seed` (and put back after), so its augmentation is the same whichever rank, worker or
+    batch position reads it, and the training stream (say diffusion noise) is left alone."""
+
+    def __init__(self, dataset: Dataset[Batch], seed: int) -> None:
+        self.dataset = dataset
+        self.seed = seed
+
+    def __len__(self) -> int:
+        return len(cast(Sequence[Any], self.dataset))
+
+    def __getitem__(self, key: tuple[int, int]) -> Batch:
+        epoch, index = key
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(sample_seed(self.seed, epoch, index))
+            return self.dataset[index]
 
 
 def _seed_worker(worker_id: int) -> None:
@@ -275,6 +326,9 @@ def _train(
 
     policy.to(device)
     policy.train()
+    loss_module: nn.Module = _LossModule(policy)
+    if info.enabled:  # broadcasts rank 0's weights, so the EMA copy below starts from them on every rank
+        loss_module = DistributedDataParallel(loss_module, device_ids=[device.index] if device.type == "cuda" else None)
     optimizer = make_optimizer(policy, cfg)
     scheduler = make_scheduler(optimizer, cfg.warmup_steps, total_steps)
     ema = EMAModel(policy, power=cfg.ema_power, max_value=cfg.ema_max_decay) if cfg.ema else None
@@ -292,10 +346,13 @@ def _train(
             normalizer=normalizer,
             restore_rng=info.is_main,
         )
-        if (state.batch_size, state.world_size) != (cfg.batch_size, info.world_size):
+        # Steps, epochs and the samples already consumed follow from the global batch alone, so any
+        # layout with the same global batch continues the run (ceil(ceil(n/W)/B) = ceil(n/(W*B))).
+        if state.batch_size * state.world_size != cfg.batch_size * info.world_size:
             raise ValueError(
-                f"cannot resume exactly: checkpoint used batch_size={state.batch_size} world_size={state.world_size}, "
-                f"this run has batch_size={cfg.batch_size} world_size={info.world_size}"
+                f"cannot resume exactly: checkpoint used batch_size={state.batch_size} x world_size={state.world_size}"
+                f" = {state.batch_size * state.world_size} samples per step, this run has batch_size={cfg.batch_size}"
+                f" x world_size={info.world_size} = {cfg.batch_size * info.world_size}"
             )
         if not info.is_main:  # only rank 0's generator state is stored; others re-derive theirs
             seed_everything(cfg.seed + info.rank + state.step)
@@ -303,15 +360,9 @@ def _train(
         if ema is not None:
             ema.optimization_step = step
 
-    loss_module: nn.Module = _LossModule(policy)
-    if info.enabled:
-        loss_module = DistributedDataParallel(loss_module, device_ids=[device.index] if device.type == "cuda" else None)
-
     val_loader: DataLoader[Batch] | None = None
     if val_ds is not None and len(cast(Sequence[Any], val_ds)) > 0:
-        val_sampler: DistributedSampler[int] = DistributedSampler(
-            val_ds, num_replicas=info.world_size, rank=info.rank, shuffle=False
-        )
+        val_sampler = _ShardSampler(len(cast(Sequence[Any], val_ds)), info.rank, info.world_size)
         val_loader = DataLoader(val_ds, batch_size=cfg.batch_size, sampler=val_sampler, num_workers=cfg.num_workers)
     eval_model = ema.averaged_model if ema is not None else policy
 
@@ -350,6 +401,7 @@ def _train(
         disable=not (progress and info.is_main),
     )
     epoch, skip = divmod(step, batches_per_epoch)
+    seeded_ds = _SampleSeeded(train_ds, cfg.seed)
     window_loss = torch.zeros((), dtype=torch.float64, device=device)
     window_n = 0
     t0 = time.perf_counter()
@@ -364,9 +416,9 @@ def _train(
         while step < total_steps:
             base_sampler.set_epoch(epoch)
             loader = DataLoader(
-                train_ds,
+                seeded_ds,
                 batch_size=cfg.batch_size,
-                sampler=_SkipSampler(list(base_sampler), skip * cfg.batch_size),
+                sampler=_SkipSampler(list(base_sampler), skip * cfg.batch_size, epoch),
                 num_workers=cfg.num_workers,
                 worker_init_fn=_seed_worker,
                 generator=torch.Generator().manual_seed(cfg.seed + epoch),

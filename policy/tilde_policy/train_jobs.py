@@ -14,6 +14,7 @@ from torch.utils.data import ConcatDataset, Dataset
 
 from tilde_policy.checkpoint import (
     CheckpointError,
+    load_checkpoint,
     load_normalizer_state,
     load_policy_configs,
     load_weights,
@@ -24,7 +25,7 @@ from tilde_policy.config.configuration_models import ModelConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import Normalizer, SequenceDataset, make_datasets, split_episodes
 from tilde_policy.models import make_policy
-from tilde_policy.train import TrainResult, seed_everything, train
+from tilde_policy.train import TrainResult, dist_info_from_env, seed_everything, train
 from tilde_sdk.dataset import ReplayBuffer
 
 DEFAULT_STEPS = 100_000  # when neither the caller nor the checkpoint gives steps or epochs
@@ -78,8 +79,23 @@ def resume_training(
     policy_type, policy_cfg, data_cfg, raw = load_policy_configs(ckpt)
     if Path(data_cfg.path).resolve() != Path(data).resolve():
         data_cfg = dataclasses.replace(data_cfg, path=data)
+    if "batch_size" not in overrides:
+        overrides = {**overrides, "batch_size": resume_batch_size(ckpt, dist_info_from_env().world_size)}
     cfg = train_config(raw["train"], overrides, out_dir)
     return train_on_buffer(policy_type, policy_cfg, data_cfg, cfg, resume_from=ckpt, progress=progress)
+
+
+def resume_batch_size(ckpt: str | Path, world_size: int) -> int:
+    """The per-process batch that keeps `ckpt`'s global batch (its batch_size x world_size) on
+    `world_size` processes: a 2-rank run resumed by one process takes twice the batch, and back."""
+    state = load_checkpoint(ckpt)
+    global_batch = state.batch_size * state.world_size
+    if global_batch % world_size:
+        raise ValueError(
+            f"{ckpt}: its global batch {state.batch_size} x {state.world_size} = {global_batch} does not split over "
+            f"{world_size} processes; resume it on a number of processes that divides {global_batch}"
+        )
+    return global_batch // world_size
 
 
 def finetune(
