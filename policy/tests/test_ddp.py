@@ -1,6 +1,6 @@
 """Training on two ranks (torchrun, gloo on CPU) against one process with the doubled batch.
 
-One module fixture runs everything (about 15 s on two cores): a one-process run with batch 8, then
+One module fixture runs everything (about 20 s on two busy cores): a one-process run with batch 8, then
 ``torchrun --nproc_per_node 2`` with batch 4 per rank (support/ddp_run.py) doing a fresh run and a
 resume of the one-process checkpoint, then one process resuming the two-rank checkpoint. The
 buffer has 16 training windows, so an epoch is 2 steps of 8 samples; checkpoints at steps 3

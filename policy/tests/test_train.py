@@ -219,6 +219,16 @@ def test_resume_is_bitwise_identical_to_straight_run(tmp_path: Path) -> None:
     assert not all(torch.equal(early[k], v) for k, v in straight.state_dict().items())
 
 
+def test_augmentation_is_per_sample_so_workers_and_resume_do_not_change_it(tmp_path: Path) -> None:
+    # each item's noise comes from (seed, epoch, index): a DataLoader worker draws what the main
+    # process would, also after a mid-epoch resume
+    straight, _ = run(tmp_path / "straight", steps=6)
+    run(tmp_path / "first", steps=6, checkpoint_every=4)
+    resumed, _ = run(tmp_path / "resumed", resume=checkpoint_dir_for(tmp_path / "first", 4), steps=6, num_workers=1)
+    for (k, a), b in zip(straight.state_dict().items(), resumed.state_dict().values(), strict=True):
+        assert torch.equal(a, b), k
+
+
 def test_resume_refuses_a_different_batch_size(tmp_path: Path) -> None:
     _, first = run(tmp_path / "a", steps=4)
     with pytest.raises(ValueError, match="cannot resume exactly"):

@@ -17,8 +17,9 @@ otherwise DistributedSampler repeats a few samples at the end of each epoch so e
 Exact resume: the sampler order is a pure function of (seed, epoch), a resumed run skips the
 batches already consumed in its epoch, and the global RNG states are restored from the checkpoint,
 so N steps + checkpoint + M resumed steps gives bitwise the weights of N+M straight steps
-(single process). A checkpoint resumes under another layout (ranks x batch) with the same global
-batch: the same samples follow; ranks other than 0 re-seed their ``compute_loss`` stream.
+(single process, with or without DataLoader workers). A checkpoint resumes under another layout
+(ranks x batch) with the same global batch: the same samples follow; ranks other than 0 re-seed
+their ``compute_loss`` stream.
 """
 
 from __future__ import annotations
@@ -196,7 +197,8 @@ class _SampleSeeded(Dataset[Batch]):
     def __getitem__(self, key: tuple[int, int]) -> Batch:
         epoch, index = key
         with torch.random.fork_rng(devices=[]):
-            torch.manual_seed(sample_seed(self.seed, epoch, index))
+            # the CPU generator alone: torch.manual_seed also seeds every accelerator (~100x slower)
+            torch.default_generator.manual_seed(sample_seed(self.seed, epoch, index))
             return self.dataset[index]
 
 
