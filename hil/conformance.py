@@ -37,6 +37,18 @@ def request_seq(msg: Message) -> int | None:
     return v if isinstance(v, int) else None
 
 
+def _collect(q: queue.Queue[Message], wait_s: float) -> list[Message]:
+    """Everything `q` yields within `wait_s`."""
+    end = time.monotonic() + wait_s
+    out = []
+    while (left := end - time.monotonic()) > 0:
+        try:
+            out.append(q.get(timeout=left))
+        except queue.Empty:
+            break
+    return out
+
+
 class RawBoard:
     """One board's host port: frames out with our own seq, every frame in on a queue."""
 
@@ -86,14 +98,7 @@ class RawBoard:
 
     def replies(self, wait_s: float) -> list[Message]:
         """Every reply (not a stream frame) that arrives within `wait_s`."""
-        end = time.monotonic() + wait_s
-        out = []
-        while (left := end - time.monotonic()) > 0:
-            try:
-                out.append(self._replies.get(timeout=left))
-            except queue.Empty:
-                break
-        return out
+        return _collect(self._replies, wait_s)
 
     def exchange(self, msg: Message, timeout: float = 2.0, quiet: float = QUIET_S) -> tuple[int, list[Message]]:
         """Sends `msg`; returns its seq and every reply up to `quiet` s after the first (none: [])."""
@@ -129,14 +134,7 @@ class RawBoard:
 
     def streamed(self, wait_s: float) -> list[Message]:
         """Every stream frame (JOINT_STATE, SLIDERS, FAULT) that arrives within `wait_s`."""
-        end = time.monotonic() + wait_s
-        out = []
-        while (left := end - time.monotonic()) > 0:
-            try:
-                out.append(self._states.get(timeout=left))
-            except queue.Empty:
-                break
-        return out
+        return _collect(self._states, wait_s)
 
     def next_state(self, timeout: float = 2.0) -> Message:
         """The first stream frame of the board's kind to arrive from now on."""

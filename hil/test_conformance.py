@@ -256,7 +256,8 @@ def test_streams_before_hello(request: pytest.FixtureRequest, tmp_path: Path) ->
 @pytest.mark.parametrize("action", [0, 1], ids=["hold", "stop"])
 def test_watchdog(board: RawBoard, action: int) -> None:
     """POSITION with no target for WATCHDOG_MS: WATCHDOG once, latched, the mode kept; held (0) or
-    motors off (1) until the next target, which moves on at once; latched until FAULT_CLEAR."""
+    motors off (1) until the next target, which moves on at once; latched until FAULT_CLEAR, raised
+    again at once by a clear while still silent, not run in IDLE."""
     if board.kind != "deltahand":
         pytest.skip("the DeltaHand's watchdog")
     board.reset()
@@ -279,6 +280,12 @@ def test_watchdog(board: RawBoard, action: int) -> None:
     later = [x for x in board.streamed(0.04) if isinstance(x, m.JointState)]
     assert later and all(x.fault_flags & wd for x in later), "latched until FAULT_CLEAR"
     assert any(x.target_um != s.target_um for x in later), "the next target moves on at once"
+    # Cleared while no target comes: raised (and sent) again at the next control step.
+    board.ok(m.FaultClear(mask=wd))
+    again = [f for f in board.streamed(0.5) if isinstance(f, m.Fault)]
+    assert [f.fault for f in again][:1] == [int(m.FaultCode.WATCHDOG)], again
+    # In IDLE the watchdog does not run: cleared stays cleared.
+    board.ok(m.SetMode(mode=int(m.Mode.IDLE)))
     board.ok(m.FaultClear(mask=wd))
     s3 = board.next_state()
-    assert isinstance(s3, m.JointState) and not s3.fault_flags & wd
+    assert isinstance(s3, m.JointState) and not s3.fault_flags & wd, s3
