@@ -2,12 +2,11 @@
 kept busy by another process (a Python spin loop), in one run. Run with `make bench B=policy`.
 
 - policy.train_slowdown_busy_core: compact DP training steps (batch 64, 96x128, tilde_policy.threads'
-  ThreadGovernor choosing the threads from the free cores, OMP_WAIT_POLICY=PASSIVE), time per step
-  busy over quiet. Target <= 2.0.
+  ThreadGovernor choosing the threads from the free cores), time per step busy over quiet. Target <= 2.0.
 - policy.infer_slowdown_busy_core: one compact DDIM-10 chunk (batch 1), the same way. Target <= 2.0.
-- ..._fixed: the same with a thread per allowed CPU and OpenMP's default wait policy (what ran before).
+- ..._fixed: the same with a thread per allowed CPU (what ran before).
 
-Each figure is measured in a fresh process (OpenMP's wait policy is fixed when torch loads); the busy
+Each figure is measured in a fresh process; the busy
 process starts before and stops after it. What it does not show: a machine with more cores, or a
 load that changes while the run is short.
 """
@@ -39,12 +38,6 @@ def _bench_policy() -> Any:
 
 def worker(kind: str, mode: str, reps: int) -> dict[str, float]:
     """In a fresh process: the median seconds per training step or per chunk."""
-    if mode == "fixed":
-        os.environ.pop("OMP_WAIT_POLICY", None)
-    import tilde_policy  # noqa: F401  (sets OMP_WAIT_POLICY before torch loads, in auto mode)
-
-    if mode == "fixed":
-        os.environ.pop("OMP_WAIT_POLICY", None)
     import torch
 
     from tilde_policy.models import DiffusionPolicy, make_policy

@@ -3,9 +3,9 @@
 On a shared machine a thread per core makes every OpenMP barrier wait for the thread that shares
 its core with other work: a fresh clone's `make demo` trained 6x slower with one of two cores
 taken (issue 24). So the thread count follows the cores the others leave free, re-checked as the
-load changes, and OpenMP's threads sleep at barriers instead of spinning (OMP_WAIT_POLICY=PASSIVE;
-OpenMP reads it once, so `tilde_policy/__init__.py` sets it, before torch loads: a program that
-imports torch first keeps its own).
+load changes. OpenMP's wait policy is left as it is: OMP_WAIT_POLICY=PASSIVE made two threads on a
+quiet machine 2x slower to train and 4x slower to infer (futex sleeps at every barrier), where one
+thread on the free core already holds the slowdown under 2x (bench/policy_busy.py).
 """
 
 from __future__ import annotations
