@@ -70,7 +70,7 @@ def _id(r: BehaviourRule) -> str:
     return f"{r.board}-{r.mode}-{r.request}-{sent}{after}"
 
 
-def _check(rule: BehaviourRule, sent: Message, seq: int, got: list[Message], board: RawBoard) -> None:
+def _check(rule: BehaviourRule, sent: Message, seq: int, got: list[Message]) -> None:
     what = f"{rule.board} in {rule.mode}: {rule.request} {dict(rule.send)}"
     if rule.reply == "none":
         assert got == [], f"{what}: declared no reply, got {got}"
@@ -101,7 +101,7 @@ def _run(board: RawBoard, rule: BehaviourRule) -> None:
         board.ok(build(name, fields))
     sent = build(rule.request, rule.send)
     seq, got = board.exchange(sent, timeout=0.3 if rule.reply == "none" else 2.0)
-    _check(rule, sent, seq, got, board)
+    _check(rule, sent, seq, got)
     after = board.mode()
     assert after == (rule.then or rule.mode), f"{_id(rule)}: mode after is {after}, declared {rule.then or rule.mode}"
 

@@ -124,3 +124,24 @@ class ThreadGovernor:
             torch.set_num_threads(n)
         self.threads = n
         return n
+
+
+def check_cpu_threads(value: object) -> None:
+    """A cpu_threads setting: None (keep torch's), "auto" (ThreadGovernor) or a positive count."""
+    fixed = isinstance(value, int) and not isinstance(value, bool) and value > 0
+    if not (value is None or value == "auto" or fixed):
+        raise ValueError(f"cpu_threads must be None, 'auto' or a positive integer, got {value!r}")
+
+
+def apply_cpu_threads(value: int | str | None, device: str) -> ThreadGovernor | None:
+    """Puts a cpu_threads setting in force: a count fixes torch's threads now; "auto" on the CPU
+    returns the governor, applied once (tick() it as the work goes on); else None."""
+    if value == "auto" and device == "cpu":
+        governor = ThreadGovernor()
+        governor.apply()
+        return governor
+    if isinstance(value, int):
+        import torch
+
+        torch.set_num_threads(value)
+    return None

@@ -57,7 +57,7 @@ from tilde_policy.config.configuration_data import DataConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data.dataset import dataset_meta
 from tilde_policy.models.ema import EMAModel
-from tilde_policy.threads import ThreadGovernor
+from tilde_policy.threads import apply_cpu_threads
 
 Batch = dict[str, Any]
 
@@ -408,11 +408,7 @@ def _train(
     window_n = 0
     t0 = time.perf_counter()
     samples_per_step = cfg.batch_size * info.world_size
-    governor = ThreadGovernor() if cfg.cpu_threads == "auto" and device.type == "cpu" else None
-    if governor is not None:
-        governor.apply()
-    elif isinstance(cfg.cpu_threads, int):
-        torch.set_num_threads(cfg.cpu_threads)
+    governor = apply_cpu_threads(cfg.cpu_threads, device.type)
     with bar:
         task = bar.add_task("train", total=total_steps, completed=step, info="")
         while step < total_steps:

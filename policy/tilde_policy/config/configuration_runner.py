@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from tilde_policy.threads import check_cpu_threads
+
 
 def _positive(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
@@ -42,9 +44,7 @@ class RunnerConfig:
     cpu_threads: int | str | None = None
 
     def __post_init__(self) -> None:
-        fixed = isinstance(self.cpu_threads, int) and not isinstance(self.cpu_threads, bool) and self.cpu_threads > 0
-        if not (self.cpu_threads is None or self.cpu_threads == "auto" or fixed):
-            raise ValueError(f"cpu_threads must be None, 'auto' or a positive integer, got {self.cpu_threads!r}")
+        check_cpu_threads(self.cpu_threads)
         for name in ("control_hz", "max_state_age_s", "max_frame_age_s", "max_stall_s", "first_chunk_timeout_s"):
             _positive(name, getattr(self, name))
         if self.control_hz > 1000:

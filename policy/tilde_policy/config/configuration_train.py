@@ -12,6 +12,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from tilde_policy.threads import check_cpu_threads
+
 DEVICES = ("cpu", "cuda")
 
 
@@ -60,9 +62,7 @@ class TrainConfig:
             value = getattr(self, name)
             if not _is_int(value) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        auto = self.cpu_threads is None or self.cpu_threads == "auto"
-        if not auto and (not _is_int(self.cpu_threads) or int(self.cpu_threads or 0) < 1):
-            raise ValueError(f"cpu_threads must be None, 'auto' or a positive integer, got {self.cpu_threads!r}")
+        check_cpu_threads(self.cpu_threads)
         for name in ("warmup_steps", "num_workers"):
             value = getattr(self, name)
             if not _is_int(value) or value < 0:

@@ -18,7 +18,7 @@ from tilde_policy.models.modeling_diffusion import DiffusionPolicy
 from tilde_policy.runner.chunk import ActionChunk
 from tilde_policy.runner.loaded import LoadedPolicy
 from tilde_policy.runner.observation import Observation, policy_input
-from tilde_policy.threads import ThreadGovernor
+from tilde_policy.threads import apply_cpu_threads
 
 
 def infer_actions(
@@ -56,9 +56,7 @@ class InferenceWorker:
         cpu_threads: int | str | None = None,
     ) -> None:
         self.lp = lp
-        self.governor = ThreadGovernor() if cpu_threads == "auto" and device == "cpu" else None
-        if isinstance(cpu_threads, int):
-            torch.set_num_threads(cpu_threads)
+        self.governor = apply_cpu_threads(cpu_threads, device)
         self.device = torch.device(device)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.num_inference_steps = num_inference_steps
