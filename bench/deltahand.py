@@ -101,8 +101,10 @@ def bench_tracking(seconds: float) -> None:
         with Device(sim.host, timeout=2.0, handshake=False) as dev:
             rig.call(dev.hello)
             r = sc.tracking(rig, dev, seconds=seconds)
-    print(f"BENCH deltahand.tracking_rms_mm {r.rms_mm:.4f} mm (target <= 0.2; peak speed "
-          f"{sc.tracking_peak_speed_mm_s():.1f} mm/s, components {sc.TRACK_COMPONENTS} Hz/um)")
+    print(
+        f"BENCH deltahand.tracking_rms_mm {r.rms_mm:.4f} mm (target <= 0.2; peak speed "
+        f"{sc.tracking_peak_speed_mm_s():.1f} mm/s, components {sc.TRACK_COMPONENTS} Hz/um)"
+    )
     print(f"BENCH deltahand.tracking_max_mm {r.max_mm:.3f} mm")
     with tempfile.TemporaryDirectory() as tmp, VirtualDeltaHand(mode="lockstep", storage=Path(tmp) / "f.bin") as sim:
         rig = DeltaHandRig(sim, sim.host)
@@ -130,10 +132,14 @@ def bench_flood() -> None:
         finally:
             client.close()
     exact = "counters exact" if r.delta == r.want else f"COUNTERS DIFFER {r.delta} != {r.want}"
-    print(f"BENCH deltahand.host_link_rate {ref.rate_bytes_s / 1e3:.1f} KB/s (1 MiB in {ref.writes} writes, "
-          f"never dry: {ref.min_queued > 0})")
-    print(f"BENCH deltahand.host_flood_rate {r.rate_bytes_s / 1e3:.1f} KB/s (one write; target >= 90 % of "
-          f"host_link_rate; {exact})")
+    print(
+        f"BENCH deltahand.host_link_rate {ref.rate_bytes_s / 1e3:.1f} KB/s (1 MiB in {ref.writes} writes, "
+        f"never dry: {ref.min_queued > 0})"
+    )
+    print(
+        f"BENCH deltahand.host_flood_rate {r.rate_bytes_s / 1e3:.1f} KB/s (one write; target >= 90 % of "
+        f"host_link_rate; {exact})"
+    )
     print(f"BENCH deltahand.host_flood_ping_ms {r.ping_latency_s * 1e3:.2f} ms (target <= 100)")
 
 
@@ -175,9 +181,12 @@ def bench_twin(steps: int) -> None:
     joint = m.PARAMS[int(m.ParamId.CAL_JOINT_MAP)].default_for(slider)
     with tempfile.TemporaryDirectory() as tmp:
         tt, ht = Path(tmp) / "tele.trace", Path(tmp) / "hand.trace"
-        with VirtualTeleHand(mode="realtime", eeprom=Path(tmp) / "e.bin", trace=tt) as tele, VirtualDeltaHand(
-            mode="realtime", twin=f"dev:{tele.uart1}", storage=Path(tmp) / "f.bin", trace=ht
-        ) as hand, Device(tele.uart0, timeout=2.0) as tdev, Device(hand.host, timeout=2.0) as ddev:
+        with (
+            VirtualTeleHand(mode="realtime", eeprom=Path(tmp) / "e.bin", trace=tt) as tele,
+            VirtualDeltaHand(mode="realtime", twin=f"dev:{tele.uart1}", storage=Path(tmp) / "f.bin", trace=ht) as hand,
+            Device(tele.uart0, timeout=2.0) as tdev,
+            Device(hand.host, timeout=2.0) as ddev,
+        ):
             tdev.set_param("TWIN_ENABLE", 1)
             ddev.set_mode(m.Mode.TWIN)
             start = tele.time_us() + 200_000

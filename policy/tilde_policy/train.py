@@ -88,7 +88,26 @@ def make_scheduler(
 
 def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
     params = [p for p in model.parameters() if p.requires_grad]
-    return torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+    kernel: dict[str, Any] = {"fused": True} if cfg.fast else {}
+    return torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay, **kernel)
+
+
+def to_channels_last(module: nn.Module) -> None:
+    """Every 4-d weight (the image encoder's convolutions) in channels-last layout, in place."""
+    with torch.no_grad():
+        for p in module.parameters():
+            if p.dim() == 4:
+                p.data = p.data.contiguous(memory_format=torch.channels_last)
+
+
+def _state_like_params(optimizer: torch.optim.Optimizer) -> None:
+    """Each per-parameter state tensor in its parameter's memory layout: a checkpoint stores them
+    plain, and the fused AdamW kernel reads state and weights element by element in memory order."""
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            for key, value in optimizer.state.get(p, {}).items():
+                if isinstance(value, torch.Tensor) and value.shape == p.shape:
+                    optimizer.state[p][key] = torch.empty_like(p, dtype=value.dtype).copy_(value)
 
 
 # ---------------------------------------------------------------------------------------- distributed
@@ -238,7 +257,9 @@ class TrainResult:
 
 def _policy_type(policy: nn.Module) -> str:
     name = type(getattr(policy, "config", None)).__name__
-    return {"DiffusionConfig": "dp", "BCConfig": "bc", "IBCConfig": "ibc"}.get(name, "custom")
+    return {"DiffusionConfig": "dp", "ConsistencyConfig": "cp", "BCConfig": "bc", "IBCConfig": "ibc"}.get(
+        name, "custom"
+    )
 
 
 def run_config(policy: nn.Module, cfg: TrainConfig, data_config: Any, policy_type: str | None) -> dict[str, Any]:
@@ -327,13 +348,15 @@ def _train(
     total_steps = cfg.steps if cfg.steps is not None else cast(int, cfg.epochs) * batches_per_epoch
 
     policy.to(device)
+    if cfg.fast:  # 4-d weights (the image encoder's) channels-last; checkpoints store plain tensors
+        to_channels_last(policy)
     policy.train()
     loss_module: nn.Module = _LossModule(policy)
     if info.enabled:  # broadcasts rank 0's weights, so the EMA copy below starts from them on every rank
         loss_module = DistributedDataParallel(loss_module, device_ids=[device.index] if device.type == "cuda" else None)
     optimizer = make_optimizer(policy, cfg)
     scheduler = make_scheduler(optimizer, cfg.warmup_steps, total_steps)
-    ema = EMAModel(policy, power=cfg.ema_power, max_value=cfg.ema_max_decay) if cfg.ema else None
+    ema = EMAModel(policy, power=cfg.ema_power, max_value=cfg.ema_max_decay, foreach=cfg.fast) if cfg.ema else None
     config = run_config(policy, cfg, data_config, policy_type)
 
     step = 0
@@ -356,6 +379,8 @@ def _train(
                 f" = {state.batch_size * state.world_size} samples per step, this run has batch_size={cfg.batch_size}"
                 f" x world_size={info.world_size} = {cfg.batch_size * info.world_size}"
             )
+        if cfg.fast:
+            _state_like_params(optimizer)
         if not info.is_main:  # only rank 0's generator state is stored; others re-derive theirs
             seed_everything(cfg.seed + info.rank + state.step)
         step = state.step

@@ -2,6 +2,7 @@
 
     tilde-policy train --data demos.zarr --out runs/dp --policy dp [--steps N | --epochs N] [--resume DIR]
     tilde-policy finetune --from runs/dp --data demos.zarr corrections.zarr --out runs/dp-ft --steps N
+    tilde-policy distill --teacher runs/dp --out runs/cp [--steps N] [--sampling-steps 1]
     tilde-policy run --checkpoint runs/dp --deltahand deltahand --camera in_hand=SPEC [--duration S]
     tilde-policy dagger --checkpoint runs/dp --deltahand SPEC --telehand SPEC --camera in_hand=SPEC --out corrections
 
@@ -17,10 +18,10 @@ from collections.abc import Sequence
 import torch
 
 from tilde_policy.checkpoint import CheckpointError
-from tilde_policy.cli import dagger, finetune, run, train
+from tilde_policy.cli import dagger, distill, finetune, run, train
 from tilde_policy.cli.common import CliError
 
-COMMANDS = (train, finetune, run, dagger)
+COMMANDS = (train, finetune, distill, run, dagger)
 
 # Exit codes: 0 ok, 1 the command failed (or could not go on as asked), 2 bad usage (argparse), 130 Ctrl-C.
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -29,7 +30,8 @@ EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tilde-policy",
-        description="train a policy on a replay buffer, or fine-tune one on demos plus corrections; "
+        description="train a policy on a replay buffer, fine-tune one on demos plus corrections, or distil "
+        "a few-step one from a diffusion policy; "
         "run it closed-loop on a DeltaHand, or correct it by teleop (DAgger)",
     )
     sub = parser.add_subparsers(dest="command", required=True)

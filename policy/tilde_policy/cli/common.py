@@ -9,7 +9,8 @@ from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from tilde_policy.config.configuration_runner import RunnerConfig
-from tilde_policy.runner import LoadedPolicy, load_policy
+from tilde_policy.models.compile import compile_for_inference
+from tilde_policy.runner import LoadedPolicy, load_policy, warm_up
 from tilde_sdk.camera import Camera, open_camera
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.sim.hand_camera import hand_camera
@@ -67,6 +68,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--num-workers", type=int, default=None)
     g.add_argument("--log-every", type=int, default=None)
     g.add_argument("--no-ema", action="store_true", help="train without the EMA copy of the weights")
+    g.add_argument("--fast", action="store_true", help="channels-last weights, fused AdamW, foreach EMA")
     g.add_argument("--no-progress", action="store_true", help="no progress bar (metrics.jsonl is still written)")
     g.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: one per free core)")
 
@@ -78,6 +80,8 @@ def train_overrides(args: argparse.Namespace) -> dict[str, Any]:
         given["betas"] = tuple(args.betas)
     if args.no_ema:
         given["ema"] = False
+    if args.fast:
+        given["fast"] = True
     # --threads fixes the count; without it, the cores other work leaves free (tilde_policy.threads).
     given["cpu_threads"] = args.threads if args.threads is not None else "auto"
     return given
@@ -96,7 +100,17 @@ def add_policy_args(p: argparse.ArgumentParser) -> None:
 def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
     """The policy and runner flags, shared by `run` and `dagger`."""
     p.add_argument("--control-hz", type=float, default=50.0)
-    p.add_argument("--ddim-steps", type=int, default=None, help="DDIM steps (diffusion policies)")
+    p.add_argument(
+        "--ddim-steps",
+        type=int,
+        default=None,
+        help="DDIM steps (diffusion policies); passes per chunk (distilled ones)",
+    )
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the policy for inference first (minutes once, then faster)",
+    )
     p.add_argument("--max-state-age", type=float, default=0.25, help="s; an older JOINT_STATE stops the hand")
     p.add_argument("--max-frame-age", type=float, default=0.5, help="s; an older camera frame stops the hand")
     p.add_argument("--raw-weights", action="store_true", help="the raw weights, not the EMA ones")
@@ -140,6 +154,9 @@ def load_policy_and_cameras(args: argparse.Namespace) -> tuple[LoadedPolicy, dic
     missing = [c for c in lp.cameras if c not in specs]
     if missing:
         raise CliError(f"the policy uses cameras {list(lp.cameras)}: give --camera for {missing}")
+    if getattr(args, "compile", False):
+        compile_for_inference(lp.policy)
+        warm_up(lp)  # compiles here, before the hand moves, not inside the first chunk's timeout
     return lp, specs
 
 

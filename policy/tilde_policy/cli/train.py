@@ -19,7 +19,8 @@ def register(sub: Subparsers) -> None:
     t = add_command(sub, "train", _train, "train a policy on a replay buffer")
     t.add_argument("--data", required=True, help="zarr replay buffer")
     t.add_argument("--out", required=True, help="run directory (checkpoints/, metrics.jsonl, config.json)")
-    t.add_argument("--policy", choices=sorted(POLICY_CONFIGS), default="dp")
+    # "cp" is distilled from a trained "dp" (tilde-policy distill), never trained from scratch.
+    t.add_argument("--policy", choices=sorted(k for k in POLICY_CONFIGS if k != "cp"), default="dp")
     t.add_argument("--resume", default=None, help="checkpoint dir (or a run dir: its latest) to resume exactly")
     t.add_argument("--cameras", nargs="*", default=None, help="camera names (default: all in the buffer)")
     t.add_argument("--image-size", type=int, nargs=2, default=None, metavar=("H", "W"))

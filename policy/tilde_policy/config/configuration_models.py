@@ -154,6 +154,47 @@ class DiffusionConfig(PolicyConfig):
 
 
 @dataclass(frozen=True)
+class ConsistencyConfig(DiffusionConfig):
+    """A few-step policy distilled from a DiffusionConfig teacher (models/modeling_consistency.py).
+
+    Every DiffusionConfig field is the teacher's (the network is the teacher's, initialised from its
+    weights). `grid_steps` is the teacher's DDIM grid the student learns to jump along (train
+    timesteps 0, k, ..., (grid_steps-1)k with k = num_train_timesteps // grid_steps; sampling starts
+    at the top one, from pure noise, as the teacher's DDIM does); `num_inference_steps` is the
+    student's sampling steps (1: one network pass per chunk). The consistency function is
+    f(x, t) = c_skip(t) x + c_out(t) x0(x, t), c_skip = sd^2 / ((s t)^2 + sd^2),
+    c_out = s t / sqrt((s t)^2 + sd^2), sd = `sigma_data`, s = `timestep_scaling` (LCM, Luo et al. 2023):
+    f(x, 0) = x, and f is the network's x0 from the first grid step on.
+    """
+
+    num_inference_steps: int = 1
+    grid_steps: int = 10
+    sigma_data: float = 0.5
+    timestep_scaling: float = 10.0
+    target_ema: float = 0.95  # the distillation target: an EMA of the student (0: the student itself)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        _positive_int("grid_steps", self.grid_steps)
+        if not isinstance(self.target_ema, int | float) or not 0.0 <= self.target_ema < 1.0:
+            raise ValueError(f"target_ema must be in [0, 1), got {self.target_ema!r}")
+        if not 2 <= self.grid_steps <= self.num_train_timesteps:
+            raise ValueError(
+                f"grid_steps must be in [2, num_train_timesteps={self.num_train_timesteps}], got {self.grid_steps}"
+            )
+        if self.num_inference_steps > self.grid_steps:
+            raise ValueError(
+                f"num_inference_steps ({self.num_inference_steps}) must be <= grid_steps ({self.grid_steps})"
+            )
+        if self.use_ddpm:
+            raise ValueError("a consistency policy samples by its own steps: use_ddpm must be False")
+        for name in ("sigma_data", "timestep_scaling"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
+                raise ValueError(f"{name} must be a number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
 class BCConfig(PolicyConfig):
     """MLP behaviour cloning. Output is action_dim*horizon (the paper's 12*8 is horizon=8)."""
 
@@ -190,11 +231,12 @@ class IBCConfig(PolicyConfig):
             raise ValueError(f"need action_low < action_high, got {self.action_low}, {self.action_high}")
 
 
-ModelConfig = DiffusionConfig | BCConfig | IBCConfig
+ModelConfig = DiffusionConfig | ConsistencyConfig | BCConfig | IBCConfig
 
 # The checkpoint's policy_type tag -> its config class (also the CLI's --policy choices).
 POLICY_CONFIGS: dict[str, type[DiffusionConfig] | type[BCConfig] | type[IBCConfig]] = {
     "dp": DiffusionConfig,
+    "cp": ConsistencyConfig,  # distilled from a "dp" checkpoint (tilde-policy distill), never trained alone
     "bc": BCConfig,
     "ibc": IBCConfig,
 }

@@ -50,6 +50,9 @@ class TrainConfig:
     # leaves free, re-checked every 10 s (tilde_policy.threads: on a shared machine a thread per core
     # trains several times slower than one per free core).
     cpu_threads: int | str | None = None
+    # The fast path (train.py): the weights channels-last (oneDNN's convolutions), AdamW's fused
+    # kernel and the EMA in foreach ops; the same maths, float rounding aside (bench/policy.py).
+    fast: bool = False
 
     def __post_init__(self) -> None:
         if (self.steps is None) == (self.epochs is None):
@@ -85,6 +88,8 @@ class TrainConfig:
             raise ValueError(f"device must be one of {DEVICES}, got {self.device!r}")
         if not isinstance(self.ema, bool):
             raise ValueError(f"ema must be True or False, got {self.ema!r}")
+        if not isinstance(self.fast, bool):
+            raise ValueError(f"fast must be True or False, got {self.fast!r}")
         if not _is_real(self.ema_power) or not self.ema_power > 0:
             raise ValueError(f"ema_power must be > 0, got {self.ema_power!r}")
         if not _is_real(self.ema_max_decay) or not 0.0 <= self.ema_max_decay < 1.0:

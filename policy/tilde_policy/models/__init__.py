@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from tilde_policy.config.configuration_models import BCConfig, DiffusionConfig, IBCConfig
+from tilde_policy.config.configuration_models import BCConfig, ConsistencyConfig, DiffusionConfig, IBCConfig
 from tilde_policy.models.base import Policy
 from tilde_policy.models.ema import EMAModel
 from tilde_policy.models.encoder import ObsEncoder
 from tilde_policy.models.modeling_bc import BCPolicy
+from tilde_policy.models.modeling_consistency import ConsistencyPolicy
 from tilde_policy.models.modeling_diffusion import DiffusionPolicy
 from tilde_policy.models.modeling_ibc import IBCPolicy
 from tilde_policy.models.resnet import ResNet18GN
@@ -16,6 +17,7 @@ from tilde_policy.models.unet1d import ConditionalUnet1D
 __all__ = [
     "BCPolicy",
     "ConditionalUnet1D",
+    "ConsistencyPolicy",
     "DiffusionPolicy",
     "EMAModel",
     "IBCPolicy",
@@ -29,6 +31,8 @@ __all__ = [
 
 def make_policy(cfg: DiffusionConfig | BCConfig | IBCConfig) -> Policy:
     """Build the policy for a model config (returns an ``nn.Module`` subclass, see ``Policy``)."""
+    if isinstance(cfg, ConsistencyConfig):  # before DiffusionConfig: it is one
+        return ConsistencyPolicy(cfg)
     if isinstance(cfg, DiffusionConfig):
         return DiffusionPolicy(cfg)
     if isinstance(cfg, BCConfig):

@@ -17,6 +17,7 @@ class EMAModel:
         min_value: float = 0.0,
         max_value: float = 0.9999,
         update_after_step: int = 0,
+        foreach: bool = False,
     ) -> None:
         self.averaged_model = copy.deepcopy(model).eval().requires_grad_(False)
         self.power = power
@@ -26,6 +27,7 @@ class EMAModel:
         self.update_after_step = update_after_step
         self.optimization_step = 0
         self.decay = 0.0
+        self.foreach = foreach  # one fused lerp over all weights (the training fast path)
 
     def get_decay(self, optimization_step: int) -> float:
         step = max(0, optimization_step - self.update_after_step - 1)
@@ -38,7 +40,11 @@ class EMAModel:
     def step(self, model: nn.Module) -> None:
         """Blend ``model``'s current weights into the average (call after each optimiser step)."""
         self.decay = self.get_decay(self.optimization_step)
-        for ema_p, p in zip(self.averaged_model.parameters(), model.parameters(), strict=True):
+        pairs = list(zip(self.averaged_model.parameters(), model.parameters(), strict=True))
+        if self.foreach and all(p.requires_grad and p.dtype == e.dtype for e, p in pairs):
+            torch._foreach_lerp_([e for e, _ in pairs], [p.detach() for _, p in pairs], 1.0 - self.decay)
+            pairs = []
+        for ema_p, p in pairs:
             if p.requires_grad:
                 ema_p.mul_(self.decay).add_(p.detach().to(ema_p.dtype), alpha=1.0 - self.decay)
             else:

@@ -77,6 +77,28 @@ class NoiseScheduler:
             x0 = x0.clamp(-self.clip_sample_range, self.clip_sample_range)
         return x0, eps
 
+    def x0_eps_batched(
+        self, model_output: torch.Tensor, timesteps: torch.Tensor, sample: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """`_x0_eps` with one timestep per sample ((B,) int, each >= 0), for training-time solver steps."""
+        abar = self.alphas_cumprod.to(sample.device)[timesteps.long()].to(sample.dtype)
+        shape = (-1,) + (1,) * (sample.dim() - 1)
+        a, b = abar.sqrt().view(shape), (1.0 - abar).sqrt().view(shape)
+        if self.prediction_type == "epsilon":
+            eps, x0 = model_output, (sample - b * model_output) / a
+        else:
+            x0, eps = model_output, (sample - a * model_output) / b
+        if self.clip_sample:
+            x0 = x0.clamp(-self.clip_sample_range, self.clip_sample_range)
+        return x0, eps
+
+    def ddim_to(self, x0: torch.Tensor, eps: torch.Tensor, timesteps: torch.Tensor) -> torch.Tensor:
+        """The deterministic DDIM point at `timesteps` ((B,) int; -1 is the clean end) of (x0, eps)."""
+        abar = self.alphas_cumprod.to(x0.device)[timesteps.long().clamp(min=0)].to(x0.dtype)
+        abar = torch.where(timesteps < 0, torch.ones_like(abar), abar)
+        shape = (-1,) + (1,) * (x0.dim() - 1)
+        return abar.sqrt().view(shape) * x0 + (1.0 - abar).sqrt().view(shape) * eps
+
     def ddpm_step(
         self,
         model_output: torch.Tensor,
