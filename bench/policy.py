@@ -142,7 +142,7 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
     the final loss of each (the mean of the last three steps' losses)."""
     from tilde_policy.config.configuration_train import TrainConfig
     from tilde_policy.models.ema import EMAModel
-    from tilde_policy.train import make_optimizer, to_channels_last
+    from tilde_policy.train import LossModule, fast_autocast, make_optimizer
 
     torch.manual_seed(0)
     init = make_policy(cfg).state_dict()
@@ -157,10 +157,10 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
     for fast in (False, True):
         policy = make_policy(cfg).to(device)
         policy.load_state_dict(init)
-        if fast:
-            to_channels_last(policy)
         policy.train()
-        opt = make_optimizer(policy, TrainConfig(steps=1, lr=1e-4, fast=fast))
+        tcfg = TrainConfig(steps=1, lr=1e-4, fast=fast)
+        opt = make_optimizer(policy, tcfg)
+        loss_of = LossModule(policy, fast_autocast(tcfg, torch.device(device)))
         ema = EMAModel(policy, foreach=fast)
         torch.manual_seed(1)  # the same diffusion noise for both paths
         losses, t0 = [], 0.0
@@ -170,20 +170,21 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
                     torch.cuda.synchronize()
                 t0 = time.perf_counter()
             opt.zero_grad(set_to_none=True)
-            loss = policy.compute_loss(data)  # type: ignore[arg-type]
+            loss = loss_of(data)
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             ema.step(policy)
-            losses.append(float(loss))
+            losses.append(float(loss.detach()))
         if device == "cuda":
             torch.cuda.synchronize()
         rate = steps * batch / (time.perf_counter() - t0)
         figures[fast] = (rate, sum(losses[-3:]) / 3)
     (plain, loss_p), (fast_r, loss_f) = figures[False], figures[True]
+    bf16 = "on" if fast_autocast(TrainConfig(steps=1, fast=True), torch.device(device)) else "off (not native here)"
     print(
         f"BENCH policy.train_speedup_compact {fast_r / plain:.2f} x (fast {fast_r:.1f} / plain {plain:.1f} samples/s, "
-        f"batch {batch}, {steps} steps; final loss fast {loss_f:.4f} / plain {loss_p:.4f}; channels-last, fused AdamW, "
-        f"foreach EMA; {device})"
+        f"batch {batch}, {steps} steps; final loss fast {loss_f:.4f} / plain {loss_p:.4f}; fused AdamW, foreach EMA, "
+        f"bf16 autocast {bf16}; {device})"
     )
 
 
@@ -232,7 +233,7 @@ def main() -> None:
     if args.only in (None, "compact"):
         bench_infer("compact", COMPACT, args.device, ddpm=False, reps=args.reps)
         bench_train("compact", COMPACT, args.device, batch=64, steps=3)
-        bench_train_speedup(COMPACT, args.device, batch=64, steps=12)
+        bench_train_speedup(COMPACT, args.device, batch=64, steps=30)
     if args.only in (None, "paper"):
         bench_infer("paper", PAPER, args.device, ddpm=True, reps=max(2, args.reps // 5))
         bench_train("paper", PAPER, args.device, batch=8 if args.device == "cpu" else 64, steps=2)

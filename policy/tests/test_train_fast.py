@@ -1,5 +1,5 @@
-"""The training fast path (TrainConfig.fast: channels-last weights, fused AdamW, foreach EMA) trains
-what the plain path trains, and resumes exactly."""
+"""The training fast path (TrainConfig.fast: fused AdamW, foreach EMA, bf16 autocast where native)
+trains what the plain path trains, and resumes exactly."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from tilde_policy.checkpoint import checkpoint_dir_for
 from tilde_policy.config.configuration_models import DiffusionConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.models import DiffusionPolicy
-from tilde_policy.train import make_optimizer, train
+from tilde_policy.train import bf16_native, fast_autocast, make_optimizer, train
 
 torch.set_num_threads(1)
 CFG = DiffusionConfig(
@@ -54,14 +54,16 @@ def _run(
 def test_fast_path_trains_as_the_plain_path(tmp_path: Path) -> None:
     (_, lp), (fast, lf) = _run(tmp_path / "plain", False), _run(tmp_path / "fast", True)
     assert lf[-1] < 0.5 * lf[0], lf  # it learns
-    # the same trajectory, float rounding aside: the first steps agree closely, the end within noise
-    assert abs(lf[0] - lp[0]) < 1e-4 * lp[0], (lf[0], lp[0])
+    # the same trajectory, rounding aside (bf16 where native: ~3 digits): the first step agrees to 1 %
+    # (measured 0.25 % with bf16, 1e-6 without), the end within noise
+    assert abs(lf[0] - lp[0]) < 1e-2 * lp[0], (lf[0], lp[0])
     assert abs(sum(lf[-10:]) - sum(lp[-10:])) < 0.15 * sum(lp[-10:]), (lf[-10:], lp[-10:])
-    # fast: channels-last encoder weights, the fused optimiser
-    conv = next(p for p in fast.parameters() if p.dim() == 4)
-    assert conv.is_contiguous(memory_format=torch.channels_last) and not conv.is_contiguous()
+    # fast: the fused optimiser, bf16 autocast where native
     opt = make_optimizer(fast, TrainConfig(steps=1, fast=True))
     assert opt.defaults["fused"] is True
+    native = bf16_native(torch.device("cpu"))
+    assert fast_autocast(TrainConfig(steps=1, fast=True), torch.device("cpu")) == ("cpu" if native else None)
+    assert fast_autocast(TrainConfig(steps=1), torch.device("cpu")) is None
 
 
 def test_fast_path_resumes_exactly(tmp_path: Path) -> None:

@@ -92,24 +92,6 @@ def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
     return torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay, **kernel)
 
 
-def to_channels_last(module: nn.Module) -> None:
-    """Every 4-d weight (the image encoder's convolutions) in channels-last layout, in place."""
-    with torch.no_grad():
-        for p in module.parameters():
-            if p.dim() == 4:
-                p.data = p.data.contiguous(memory_format=torch.channels_last)
-
-
-def _state_like_params(optimizer: torch.optim.Optimizer) -> None:
-    """Each per-parameter state tensor in its parameter's memory layout: a checkpoint stores them
-    plain, and the fused AdamW kernel reads state and weights element by element in memory order."""
-    for group in optimizer.param_groups:
-        for p in group["params"]:
-            for key, value in optimizer.state.get(p, {}).items():
-                if isinstance(value, torch.Tensor) and value.shape == p.shape:
-                    optimizer.state[p][key] = torch.empty_like(p, dtype=value.dtype).copy_(value)
-
-
 # ---------------------------------------------------------------------------------------- distributed
 
 
@@ -154,15 +136,33 @@ def _setup(cfg: TrainConfig) -> tuple[DistInfo, torch.device, bool]:
     return info, device, created
 
 
-class _LossModule(nn.Module):
-    """Routes forward() to compute_loss so DDP's gradient hooks see the call."""
+def bf16_native(device: torch.device) -> bool:
+    """Whether `device` computes bfloat16 in hardware (CUDA with bf16; a CPU with AVX-512 BF16 or AMX,
+    through oneDNN); elsewhere bf16 is emulated and slower than fp32."""
+    if device.type == "cuda":
+        return bool(torch.cuda.is_bf16_supported())
+    return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
 
-    def __init__(self, policy: nn.Module) -> None:
+
+def fast_autocast(cfg: TrainConfig, device: torch.device) -> str | None:
+    """The device type to autocast the forward to bf16 on (the fast path where bf16 is native), or None."""
+    return device.type if cfg.fast and bf16_native(device) else None
+
+
+class LossModule(nn.Module):
+    """Routes forward() to compute_loss so DDP's gradient hooks see the call; under bf16 autocast
+    on the fast path (weights, gradients, optimiser and the loss's reduction stay fp32)."""
+
+    def __init__(self, policy: nn.Module, autocast_device: str | None = None) -> None:
         super().__init__()
         self.policy = policy
+        self.autocast_device = autocast_device
 
     def forward(self, batch: Batch) -> torch.Tensor:
-        return cast(TrainablePolicy, self.policy).compute_loss(batch)
+        if self.autocast_device is None:
+            return cast(TrainablePolicy, self.policy).compute_loss(batch)
+        with torch.autocast(self.autocast_device, dtype=torch.bfloat16):
+            return cast(TrainablePolicy, self.policy).compute_loss(batch).float()
 
 
 # -------------------------------------------------------------------------------------------- data
@@ -348,10 +348,8 @@ def _train(
     total_steps = cfg.steps if cfg.steps is not None else cast(int, cfg.epochs) * batches_per_epoch
 
     policy.to(device)
-    if cfg.fast:  # 4-d weights (the image encoder's) channels-last; checkpoints store plain tensors
-        to_channels_last(policy)
     policy.train()
-    loss_module: nn.Module = _LossModule(policy)
+    loss_module: nn.Module = LossModule(policy, fast_autocast(cfg, device))
     if info.enabled:  # broadcasts rank 0's weights, so the EMA copy below starts from them on every rank
         loss_module = DistributedDataParallel(loss_module, device_ids=[device.index] if device.type == "cuda" else None)
     optimizer = make_optimizer(policy, cfg)
@@ -379,8 +377,6 @@ def _train(
                 f" = {state.batch_size * state.world_size} samples per step, this run has batch_size={cfg.batch_size}"
                 f" x world_size={info.world_size} = {cfg.batch_size * info.world_size}"
             )
-        if cfg.fast:
-            _state_like_params(optimizer)
         if not info.is_main:  # only rank 0's generator state is stored; others re-derive theirs
             seed_everything(cfg.seed + info.rank + state.step)
         step = state.step

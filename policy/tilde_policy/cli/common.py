@@ -68,7 +68,7 @@ def add_train_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--num-workers", type=int, default=None)
     g.add_argument("--log-every", type=int, default=None)
     g.add_argument("--no-ema", action="store_true", help="train without the EMA copy of the weights")
-    g.add_argument("--fast", action="store_true", help="channels-last weights, fused AdamW, foreach EMA")
+    g.add_argument("--fast", action="store_true", help="fused AdamW, foreach EMA, bf16 autocast where native")
     g.add_argument("--no-progress", action="store_true", help="no progress bar (metrics.jsonl is still written)")
     g.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: one per free core)")
 
