@@ -171,7 +171,7 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
                 t0 = time.perf_counter()
             opt.zero_grad(set_to_none=True)
             loss = loss_of(data)
-            loss.backward()  # type: ignore[no-untyped-call]
+            loss.backward()
             opt.step()
             ema.step(policy)
             losses.append(float(loss.detach()))
