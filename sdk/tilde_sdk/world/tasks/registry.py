@@ -92,6 +92,20 @@ TASK_SPECS: dict[str, TaskSpec] = {
         error_key="xy_error_mm",
         error_label="mean distance to the hole (mm)",
     ),
+    # Shape Insert from an expert in one mode (always the short way round, turning while carrying, placed
+    # by fingers 1 and 3: the multimodal expert's 12 modes -> 1), the same task and evaluation. At 96x128
+    # (64x96 crop) DP with the camera seated 11/20 and 18/20 on two seeds, against 6/20 and 13/20 from
+    # the 12-mode demonstrations (docs/results.md, issue 23).
+    "shape_insert_one_mode": TaskSpec(
+        "shape_insert_one_mode",
+        _shape_insert,
+        ShapeInsertExpertConfig(long_way_p=0.0, turn_modes=("turn-carrying",), placers=((1, 3),)),
+        ShapeInsert.TEST_OBJECTS,
+        episode_time_s=9.0,
+        eval_time_s=10.0,
+        error_key="xy_error_mm",
+        error_label="mean distance to the hole (mm)",
+    ),
 }
 
 
