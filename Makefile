@@ -2,6 +2,7 @@
 #   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
 #   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy, world)
 #   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
+#   make demo-fewstep  after make demo: its policy distilled to one pass per chunk, evaluated as make demo evaluates
 #   make sim-boards    only the virtual rig's binaries (virtual DeltaHand, simavr harness, Mega image): what demo builds
 #   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
 #   make lerobot-test  the LeRobot export (merge, load) and the LeRobot plugins (robot, teleoperator, env;
@@ -23,7 +24,7 @@ JOBS ?= $(shell nproc)
 B ?= all
 BENCH_GROUPS := protocol telehand deltahand sdk policy world learning
 
-.PHONY: deps setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-sdk eval clean \
+.PHONY: deps setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-fewstep demo-sdk eval clean \
         lerobot-test \
         $(addprefix bench-,$(BENCH_GROUPS))
 
@@ -130,6 +131,12 @@ bench-learning: setup
 
 demo: setup sim-boards
 	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo
+
+# The few-step (consistency-distilled) policy of the last `make demo` run (docs/policy.md).
+demo-fewstep: setup sim-boards
+	@test -d build/world_demo/train || { echo "make demo first: no build/world_demo/train"; exit 1; }
+	$(PY) -m tilde_policy.cli distill --teacher build/world_demo/train --out build/world_demo_cp --no-progress
+	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo --checkpoint build/world_demo_cp --out build/world_eval_cp
 
 demo-sdk: native avr-images
 	$(PY) -m tilde_sdk.tools.demo
