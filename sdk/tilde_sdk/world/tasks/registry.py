@@ -94,8 +94,8 @@ TASK_SPECS: dict[str, TaskSpec] = {
     ),
     # Shape Insert from an expert in one mode (always the short way round, turning while carrying, placed
     # by fingers 1 and 3: the multimodal expert's 12 modes -> 1), the same task and evaluation. At 96x128
-    # (64x96 crop) DP with the camera seated 11/20 and 18/20 on two seeds, against 6/20 and 13/20 from
-    # the 12-mode demonstrations (docs/results.md, issue 23).
+    # (64x96 crop) DP with the camera seated 11, 18 and 14 of 20 on three seeds, against 6/20 and 13/20
+    # from the 12-mode demonstrations (docs/results.md, issue 23).
     "shape_insert_one_mode": TaskSpec(
         "shape_insert_one_mode",
         _shape_insert,
