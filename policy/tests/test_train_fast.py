@@ -9,7 +9,7 @@ from typing import Any
 import torch
 from torch.utils.data import Dataset
 
-from tilde_policy.checkpoint import checkpoint_dir_for
+from tilde_policy.checkpoint import checkpoint_dir_for, resolve_checkpoint
 from tilde_policy.config.configuration_models import DiffusionConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.models import DiffusionPolicy
@@ -51,6 +51,12 @@ def _run(
     return policy, [loss for _, loss in result.train_losses]
 
 
+def _ema(run: Path) -> dict[str, torch.Tensor]:
+    from safetensors.torch import load_file
+
+    return dict(load_file(str(resolve_checkpoint(run) / "ema_model.safetensors")))
+
+
 def test_fast_path_trains_as_the_plain_path(tmp_path: Path) -> None:
     (_, lp), (fast, lf) = _run(tmp_path / "plain", False), _run(tmp_path / "fast", True)
     assert lf[-1] < 0.5 * lf[0], lf  # it learns
@@ -58,6 +64,13 @@ def test_fast_path_trains_as_the_plain_path(tmp_path: Path) -> None:
     # (measured 0.25 % with bf16, 1e-6 without), the end within noise
     assert abs(lf[0] - lp[0]) < 1e-2 * lp[0], (lf[0], lp[0])
     assert abs(sum(lf[-10:]) - sum(lp[-10:])) < 0.15 * sum(lp[-10:]), (lf[-10:], lp[-10:])
+    # the EMA copies (foreach on the fast path) agree too: their gap is small beside how far they moved
+    ema = {k: _ema(tmp_path / k) for k in ("plain", "fast")}
+    torch.manual_seed(0)
+    init = DiffusionPolicy(CFG).state_dict()
+    moved = sum(float((ema["plain"][k] - init[k]).norm()) for k in init)
+    gap = sum(float((ema["fast"][k] - ema["plain"][k]).norm()) for k in init)
+    assert gap < 0.35 * moved, (gap, moved)
     # fast: the fused optimiser, bf16 autocast where native
     opt = make_optimizer(fast, TrainConfig(steps=1, fast=True))
     assert opt.defaults["fused"] is True
