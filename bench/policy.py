@@ -26,7 +26,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import statistics
 import time
 from collections.abc import Callable
@@ -94,14 +93,8 @@ def bench_infer(name: str, cfg: DiffusionConfig, device: str, ddpm: bool, reps: 
         print(f"BENCH policy.infer_ms_{name}_compiled {ms:.1f} ms DDIM-{steps}, torch.compile, frozen weights")
 
 
-def fewstep(cfg: DiffusionConfig) -> ConsistencyConfig:
-    """The few-step student of `cfg` as `tilde-policy distill` makes it: the same networks, one pass."""
-    fields = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
-    return ConsistencyConfig(**{**fields, "num_inference_steps": 1, "grid_steps": cfg.num_inference_steps})
-
-
 def bench_infer_fewstep(name: str, cfg: DiffusionConfig, device: str, reps: int) -> None:
-    policy = ConsistencyPolicy(fewstep(cfg)).to(device).eval()
+    policy = ConsistencyPolicy(ConsistencyConfig.from_teacher(cfg)).to(device).eval()
     obs = _obs(cfg, 1, device)
     with torch.no_grad():
         eager = _time(lambda: policy.predict_action(obs), reps, device)
@@ -243,7 +236,7 @@ def main() -> None:
     if args.only in (None, "runner") and args.device == "cpu":
         steps = COMPACT.num_inference_steps
         bench_runner(args.runner_seconds, COMPACT, make_policy(COMPACT), (108, 144), "", f"compact DP DDIM-{steps}")
-        paper = compile_for_inference(ConsistencyPolicy(fewstep(PAPER)))
+        paper = compile_for_inference(ConsistencyPolicy(ConsistencyConfig.from_teacher(PAPER)))
         label = "paper-size few-step policy, 1 pass, compiled"
         bench_runner(args.runner_seconds, PAPER, cast(Policy, paper), (240, 320), "_paper_fewstep", label)
 

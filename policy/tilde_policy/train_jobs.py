@@ -194,19 +194,13 @@ def distill(
         raise CheckpointError(
             f"{ckpt}: distillation needs a diffusion policy ('dp') checkpoint, this is {policy_type!r}"
         )
-    fields = {f.name: getattr(teacher_cfg, f.name) for f in dataclasses.fields(teacher_cfg)}
-    fields.update(num_inference_steps=1, grid_steps=teacher_cfg.num_inference_steps, use_ddpm=False)
-    fields.update(student or {})
     try:
-        student_cfg = ConsistencyConfig(**fields)
+        student_cfg = ConsistencyConfig.from_teacher(teacher_cfg, **dict(student or {}))
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f"student settings: {exc}") from None
+    # the teacher's length (steps or epochs) gives way to DISTILL_DEFAULTS', then to the caller's
     base = {k: v for k, v in raw["train"].items() if k not in ("steps", "epochs")}
-    given = dict(overrides)
-    defaults = {k: v for k, v in DISTILL_DEFAULTS.items() if k not in given}
-    if "epochs" in given:
-        defaults.pop("steps", None)
-    cfg = train_config({**base, **defaults}, given, out_dir)
+    cfg = train_config({**base, **DISTILL_DEFAULTS}, overrides, out_dir)
     seed_everything(cfg.seed)
     normalizer = _checkpoint_normalizer(ckpt, "distil")
     paths = list(data) if data else [data_cfg.path]

@@ -6,6 +6,7 @@ Defaults follow the paper's recipe (reference-system.md) and Chi et al.'s Diffus
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 _BETA_SCHEDULES = ("squaredcos_cap_v2", "linear")
@@ -192,6 +193,14 @@ class ConsistencyConfig(DiffusionConfig):
             value = getattr(self, name)
             if not isinstance(value, int | float) or isinstance(value, bool) or not value > 0:
                 raise ValueError(f"{name} must be a number > 0, got {value!r}")
+
+    @classmethod
+    def from_teacher(cls, teacher: DiffusionConfig, **student: object) -> ConsistencyConfig:
+        """The student of `teacher`: its settings, one sampling pass, its DDIM steps as the grid, then
+        `student` (ConsistencyConfig's own fields, or any other to change)."""
+        fields = {f.name: getattr(teacher, f.name) for f in dataclasses.fields(teacher)}
+        fields.update(num_inference_steps=1, grid_steps=teacher.num_inference_steps, use_ddpm=False)
+        return cls(**{**fields, **student})
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,6 @@ def compile_for_inference(policy: nn.Module) -> nn.Module:
     inductor_config.freezing = True  # process-wide: every later torch.compile freezes its weights too
     policy.eval()
     for name, child in list(policy.named_children()):
-        if any(True for _ in child.parameters()):
+        if next(child.parameters(), None) is not None:
             setattr(policy, name, torch.compile(child))
     return policy

@@ -135,9 +135,11 @@ class ConsistencyPolicy(DiffusionPolicy):
             target_cond = cond.detach() if target_net is self else target_net.encoder(obs)
             out = teacher.unet(x_t, t, teacher.encoder(obs))
             x0, eps = sched.x0_eps_batched(out, t, x_t)
-            x_prev = sched.ddim_to(x0, eps, t_prev)
+            # the deterministic DDIM point one grid step down; below the grid the target is x0 itself
+            below = t_prev.clamp(min=0)
+            x_prev = sched.add_noise(x0, eps, below)
             clean = (t_prev < 0).view(-1, 1, 1)
-            target = torch.where(clean, x0, target_net.consistency(x_prev, t_prev.clamp(min=0), target_cond))
+            target = torch.where(clean, x0, target_net.consistency(x_prev, below, target_cond))
         return F.mse_loss(self.consistency(x_t, t, cond), target)
 
     # ------------------------------------------------------------------------------------- sampling

@@ -92,13 +92,6 @@ class NoiseScheduler:
             x0 = x0.clamp(-self.clip_sample_range, self.clip_sample_range)
         return x0, eps
 
-    def ddim_to(self, x0: torch.Tensor, eps: torch.Tensor, timesteps: torch.Tensor) -> torch.Tensor:
-        """The deterministic DDIM point at `timesteps` ((B,) int; -1 is the clean end) of (x0, eps)."""
-        abar = self.alphas_cumprod.to(x0.device)[timesteps.long().clamp(min=0)].to(x0.dtype)
-        abar = torch.where(timesteps < 0, torch.ones_like(abar), abar)
-        shape = (-1,) + (1,) * (x0.dim() - 1)
-        return abar.sqrt().view(shape) * x0 + (1.0 - abar).sqrt().view(shape) * eps
-
     def ddpm_step(
         self,
         model_output: torch.Tensor,
