@@ -54,6 +54,7 @@ from tilde_policy.checkpoint import (
     save_checkpoint,
 )
 from tilde_policy.config.configuration_data import DataConfig
+from tilde_policy.config.configuration_models import POLICY_CONFIGS
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data.dataset import dataset_meta
 from tilde_policy.models.ema import EMAModel
@@ -257,9 +258,7 @@ class TrainResult:
 
 def _policy_type(policy: nn.Module) -> str:
     name = type(getattr(policy, "config", None)).__name__
-    return {"DiffusionConfig": "dp", "ConsistencyConfig": "cp", "BCConfig": "bc", "IBCConfig": "ibc"}.get(
-        name, "custom"
-    )
+    return {cls.__name__: tag for tag, cls in POLICY_CONFIGS.items()}.get(name, "custom")
 
 
 def run_config(policy: nn.Module, cfg: TrainConfig, data_config: Any, policy_type: str | None) -> dict[str, Any]:
