@@ -26,7 +26,7 @@ from tilde_policy.evaluation.suite import (
     train_and_score,
     write_results,
 )
-from tilde_policy.runner import load_policy
+from tilde_policy.runner import load_policy, set_action_steps
 from tilde_sdk.dataset import ReplayBuffer
 from tilde_sdk.world import BlockSlide, World
 from tilde_sdk.world.tasks.block_slide import BlockSlideExpert, BlockSlideExpertConfig
@@ -222,9 +222,9 @@ def test_efficiency_sizes_are_nested_prefixes_of_the_largest_set(tmp_path: Path)
         assert part.episode_meta(i) == full.episode_meta(i)
     # A set that kept fewer than asked for (the 3-set passed off as a 5-set) fails, not returns 3.
     d = tmp_path / "data"
-    (d / "block_slide_n3_s1.zarr").rename(d / "block_slide_n5_s1.zarr")
-    key = json.loads((d / "block_slide_n3_s1.zarr.key.json").read_text())
-    (d / "block_slide_n5_s1.zarr.key.json").write_text(json.dumps({**key, "n": 5}))
+    (d / "block_slide_n3_s1_48x64.zarr").rename(d / "block_slide_n5_s1_48x64.zarr")
+    key = json.loads((d / "block_slide_n3_s1_48x64.zarr.key.json").read_text())
+    (d / "block_slide_n5_s1_48x64.zarr.key.json").write_text(json.dumps({**key, "n": 5}))
     with pytest.raises(ValueError, match="fewer than the 4 asked for"):
         demo_prefix(cfg, 4, 5, seed=1, log=lambda _m: None)
 
@@ -238,7 +238,7 @@ def test_demonstrations_are_recorded_again_when_their_key_differs(
     cfg = SuiteConfig(n_demos=1, n_eval=1, out=tmp_path)
     logs: list[str] = []
     sub = demo_prefix(cfg, 1, 2, log=logs.append)
-    full = tmp_path / "data" / "block_slide_n2_s0.zarr"
+    full = tmp_path / "data" / "block_slide_n2_s0_48x64.zarr"
     assert sum("demos:" in m for m in logs) == 1
     assert json.loads((tmp_path / "data" / (full.name + ".key.json")).read_text())["code"] == code_digest()
     stamps = {p: p.stat().st_mtime_ns for p in (full, sub)}
@@ -254,3 +254,58 @@ def test_demonstrations_are_recorded_again_when_their_key_differs(
     (tmp_path / "data" / (full.name + ".key.json")).unlink()  # data from before keys: not trusted
     demo_prefix(cfg, 1, 2, log=logs.append)
     assert sum("demos:" in m for m in logs) == 4 and ReplayBuffer(sub).n_episodes == 1
+
+
+def test_the_seeds_study_pools_training_seeds_and_rescores_other_horizons(tmp_path: Path) -> None:
+    """`seeds` end to end at toy sizes through the CLI: each training seed on its own demonstrations,
+    recorded at --frames, trained on the --crop, scored as trained and again at --exec; the table
+    pools the seeds per horizon. A second run reads every arm and re-score back."""
+    md = tmp_path / "results.md"
+    args = ["seeds", "--frames", "24", "32", "--crop", "16", "24", "--set", "batch_size=4", "n_action_steps=6"]
+    args += ["--demos", "1", "--eval", "1", "--train-steps", "1", "--seeds", "2", "--exec", "3", "6"]
+    args += ["--out", str(tmp_path), "--results", str(md)]
+    assert evaluation_main(args) == 0
+    rows = json.loads((tmp_path / "block_slide" / "seeds.json").read_text())
+    trained = "6 (as trained)"
+    assert [(r["condition"], r["seed"]) for r in rows] == [(trained, 0), (trained, 1), ("3", 0), ("3", 1)]
+    assert "| 6 (as trained) | " in md.read_text() and "| 3 | " in md.read_text()
+    frames = ReplayBuffer(tmp_path / "data" / "block_slide_n1_s1_24x32.zarr").get_episode(0)["img_in_hand"]
+    assert frames.shape[1:] == (24, 32, 3)
+    saved = json.loads((tmp_path / "block_slide" / "seeds" / "s1" / "score_exec3.json").read_text())
+    assert saved["key"]["action_steps"] == 3 and saved["key"]["seed"] == 1
+    lp = load_policy(saved["checkpoint"])
+    assert lp.policy.config.image_size == (16, 24) and lp.policy.config.n_action_steps == 6
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "block_slide" / "seeds").rglob("score*.json")}
+    assert len(stamps) == 4
+    assert evaluation_main(args) == 0
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # all reused
+    with pytest.raises(SystemExit, match="num_keypoint"):
+        evaluation_main(["seeds", "--set", "num_keypoint=3"])
+    with pytest.raises(SystemExit, match="takes a int"):
+        evaluation_main(["seeds", "--set", "num_keypoints=3.5"])
+    with pytest.raises(SystemExit, match="does not fit"):
+        evaluation_main(["seeds", "--frames", "24", "32", "--crop", "32", "32"])
+
+
+def test_the_executed_steps_set_at_run_time_decide_how_often_a_chunk_is_asked_for(tmp_path: Path) -> None:
+    cfg = SuiteConfig(n_demos=1, n_eval=1, out=tmp_path)
+    cfg = replace(cfg, train=replace(cfg.train, train_steps=1, batch_size=4))
+    ckpt, _ = train_and_score(Arm("dp"), demo_prefix(cfg, 1, 1, log=lambda _m: None), 1, cfg, 0, tmp_path / "dp")
+    calls = []
+    for n in (None, 4, 2):
+        lp = set_action_steps(load_policy(ckpt), n)
+        inner = lp.policy.predict_action
+        count = [0]
+
+        def counted(*a: object, _inner: object = inner, _count: list[int] = count, **k: object) -> object:
+            _count[0] += 1
+            return _inner(*a, **k)  # type: ignore[operator]
+
+        lp.policy.predict_action = counted  # type: ignore[method-assign,assignment]
+        rollout(lp, World(BlockSlide()), 7, BlockSlideExpertConfig().rest_joints(), 2.4)
+        calls.append(count[0])
+    assert calls == [2, 6, 12]  # 24 policy steps of 0.1 s: 12, 4 and 2 executed per chunk
+    with pytest.raises(ValueError, match="horizon"):
+        set_action_steps(load_policy(ckpt), 17)
+    with pytest.raises(ValueError, match=">= 1"):
+        set_action_steps(load_policy(ckpt), 0)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.models.compile import compile_for_inference
-from tilde_policy.runner import LoadedPolicy, load_policy, warm_up
+from tilde_policy.runner import LoadedPolicy, load_policy, set_action_steps, warm_up
 from tilde_sdk.camera import Camera, open_camera
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.sim.hand_camera import hand_camera
@@ -107,6 +107,12 @@ def add_runner_args(p: argparse.ArgumentParser, log_help: str) -> None:
         help="DDIM steps (diffusion policies); passes per chunk (distilled ones)",
     )
     p.add_argument(
+        "--n-action-steps",
+        type=int,
+        default=None,
+        help="steps of each chunk executed before the next (replanning; default: as trained)",
+    )
+    p.add_argument(
         "--compile",
         action="store_true",
         help="torch.compile the policy for inference first (minutes once, then faster)",
@@ -150,6 +156,10 @@ def load_policy_and_cameras(args: argparse.Namespace) -> tuple[LoadedPolicy, dic
     """The `--checkpoint` policy (EMA weights unless `--raw-weights`, on `--device`) and the `--camera`
     specs, checked to name every camera the policy was trained with."""
     lp = load_policy(args.checkpoint, ema=not args.raw_weights, device=args.device)
+    try:
+        set_action_steps(lp, getattr(args, "n_action_steps", None))
+    except ValueError as e:
+        raise CliError(f"--n-action-steps: {e}") from None
     specs = parse_camera_specs(args.camera)
     missing = [c for c in lp.cameras if c not in specs]
     if missing:

@@ -13,9 +13,12 @@ in its run folder, so a study cut off and run again, or run with more seeds, tra
     python -m tilde_policy.evaluation efficiency --task shape_insert  # success against the number of demos
     python -m tilde_policy.evaluation robustness          # perturbed start pose, held-out objects
     python -m tilde_policy.evaluation dagger              # before and after one round of corrections
+    python -m tilde_policy.evaluation seeds --task shape_insert_one_mode --frames 96 128 --crop 64 96 \
+        --seeds 3 --exec 12 8                             # DP + camera over training seeds, two horizons
 
 `--task` picks the world task (the world's registry, tilde_sdk.world.tasks.registry: block_slide, the
-default, cap_twist, shape_insert).
+default, cap_twist, shape_insert, and the one-mode experts' variants); `--recipe` the configuration
+measured best for it (recipes.py); `--frames`, `--crop` and `--set` change the configuration.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ import tilde_sdk
 from tilde_policy.config.configuration_pipeline import DemoConfig
 from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record_direct, rollout
 from tilde_policy.pipeline.train import train_policy
-from tilde_policy.runner import load_policy
+from tilde_policy.runner import load_policy, set_action_steps
 from tilde_policy.train_jobs import finetune
 from tilde_sdk.dataset import ReplayBuffer, write_replay_buffer
 from tilde_sdk.paths import REPO_ROOT
@@ -118,7 +121,8 @@ def demos(cfg: SuiteConfig, n: int, seed: int = 0, log: Callable[[str], None] = 
     reused while the key beside them (_demos_key) matches: other code or another recording config
     records them again, so an expert changed since leaves no stale set behind."""
     spec = cfg.spec
-    path = cfg.out / "data" / f"{spec.name}_n{n}_s{seed}.zarr"
+    h, w = cfg.direct.image_size
+    path = cfg.out / "data" / f"{spec.name}_n{n}_s{seed}_{h}x{w}.zarr"
 
     def record() -> None:
         t = time.perf_counter()
@@ -146,9 +150,16 @@ def _written_once(data: Path, key: dict[str, Any], write: Callable[[], None]) ->
     f.write_text(json.dumps(key, indent=1))
 
 
-def score(ckpt: Path, cfg: SuiteConfig, obj: ObjectSpec | None = None, perturb_mm: float = 0.0) -> list[Rollout]:
-    """`cfg.n_eval` closed-loop episodes on resets never in the demonstrations (`obj`: a held-out one)."""
-    lp = load_policy(ckpt)
+def score(
+    ckpt: Path,
+    cfg: SuiteConfig,
+    obj: ObjectSpec | None = None,
+    perturb_mm: float = 0.0,
+    action_steps: int | None = None,
+) -> list[Rollout]:
+    """`cfg.n_eval` closed-loop episodes on resets never in the demonstrations (`obj`: a held-out one;
+    `action_steps`: steps executed per chunk, None as trained)."""
+    lp = set_action_steps(load_policy(ckpt), action_steps)
     world, rest = World(cfg.spec.task(obj)), cfg.spec.rest()
     return [
         rollout(lp, world, EVAL_SEED + k, rest, cfg.eval_s, cfg.direct, perturb_mm=perturb_mm, generator_seed=k)
@@ -203,8 +214,8 @@ def _as_read_back(key: dict[str, Any]) -> dict[str, Any]:
 SCORE_FILE = "score.json"
 
 
-def _reused(out: Path, key: dict[str, Any]) -> tuple[Path, Score] | None:
-    f = out / SCORE_FILE
+def _reused(out: Path, key: dict[str, Any], name: str = SCORE_FILE) -> tuple[Path, Score] | None:
+    f = out / name
     if not f.exists():
         return None
     saved = json.loads(f.read_text())
@@ -236,6 +247,33 @@ def train_and_score(
         f"{cfg.spec.error_label} {s.mean_error:.1f}, trained in {train_s:.0f} s"
     )
     return ckpt, s
+
+
+def rescore(
+    arm: Arm,
+    data: Path,
+    n_demos: int,
+    cfg: SuiteConfig,
+    seed: int,
+    out: Path,
+    action_steps: int,
+    log: Callable[[str], None] = print,
+) -> Score:
+    """The arm `train_and_score` left in `out`, scored again executing `action_steps` steps per chunk
+    (replanning more or less often, no retraining); read back while its key holds, as arms are."""
+    key = {**arm_key(arm, data, n_demos, cfg, seed), "action_steps": action_steps}
+    name = f"score_exec{action_steps}.json"
+    if cfg.reuse and (done := _reused(out, key, name)) is not None:
+        log(f"  {arm.name:<22} seed {seed}, {action_steps} steps per chunk: {done[1].successes} (reused)")
+        return done[1]
+    trained = _reused(out, arm_key(arm, data, n_demos, cfg, seed))
+    if trained is None:
+        raise RuntimeError(f"{out}: no trained arm with this key to score again; train_and_score it first")
+    ckpt = trained[0]
+    s = _score(cfg, arm.name, n_demos, seed, score(ckpt, cfg, action_steps=action_steps), 0.0)
+    (out / name).write_text(json.dumps({"key": key, "checkpoint": str(ckpt.resolve()), "score": asdict(s)}, indent=1))
+    log(f"  {arm.name:<22} seed {seed}, {action_steps} steps per chunk: {s.successes}/{s.episodes} ({s.rate:.0%})")
+    return s
 
 
 # ---- studies ---------------------------------------------------------------------------------------------
@@ -306,6 +344,30 @@ def robustness(cfg: SuiteConfig, log: Callable[[str], None] = print) -> list[Sco
     return out
 
 
+def over_seeds(
+    cfg: SuiteConfig,
+    seeds: Sequence[int] = (0, 1),
+    executed: Sequence[int] = (),
+    log: Callable[[str], None] = print,
+) -> list[Score]:
+    """DP with the camera over training seeds, each on its own demonstrations (the seed's set, as
+    efficiency's): the configuration's pooled rate, the figure issue 23's targets are set on. Each
+    checkpoint is scored as trained and again executing each of `executed` steps per chunk."""
+    trained = cfg.train.n_action_steps
+    out = []
+    for n in [trained, *(e for e in dict.fromkeys(executed) if e != trained)]:
+        for s in seeds:
+            data = demos(cfg, cfg.n_demos, seed=s, log=log)
+            run_dir = cfg.task_out / "seeds" / f"s{s}"
+            if n == trained:
+                sc = train_and_score(Arm("dp"), data, cfg.n_demos, cfg, s, run_dir, log)[1]
+            else:
+                sc = rescore(Arm("dp"), data, cfg.n_demos, cfg, s, run_dir, n, log)
+            sc.condition = f"{n}" + (" (as trained)" if n == trained else "")
+            out.append(sc)
+    return out
+
+
 DAGGER_SEED = 200_000  # the resets the person corrects on: neither demonstrations nor evaluation
 
 
@@ -371,6 +433,7 @@ STUDIES: dict[str, Callable[..., list[Score]]] = {
     "ablation": ablation,
     "efficiency": efficiency,
     "robustness": robustness,
+    "seeds": over_seeds,
 }
 
 
@@ -380,15 +443,16 @@ def table(study: str, scores: Sequence[Score], error_label: str = "mean error") 
         rows = [f"| condition | success | {error_label} |", "|---|---|---|"]
         rows += [f"| {s.condition} | {s.successes}/{s.episodes} ({s.rate:.0%}) | {s.mean_error:.1f} |" for s in scores]
         return "\n".join(rows)
-    key = (lambda s: s.arm) if study == "ablation" else (lambda s: f"{s.n_demos} demos")
+
+    def key(s: Score) -> str:
+        return s.arm if study == "ablation" else s.condition if study == "seeds" else f"{s.n_demos} demos"
+
+    first = {"ablation": "policy", "seeds": "steps executed per chunk"}.get(study, "demonstrations")
+    rate = "success" if study == "ablation" else "success (pooled)" if study == "seeds" else "success (mean of seeds)"
+    head = f"| {first} | {rate} | per seed | {error_label} |"
     groups: dict[str, list[Score]] = {}
     for s in scores:
         groups.setdefault(key(s), []).append(s)
-    head = (
-        f"| policy | success | per seed | {error_label} |"
-        if study == "ablation"
-        else f"| demonstrations | success (mean of seeds) | per seed | {error_label} |"
-    )
     rows = [head, "|---|---|---|---|"]
     for name, g in groups.items():
         ok, n = sum(s.successes for s in g), sum(s.episodes for s in g)

@@ -10,7 +10,7 @@ with DeltaHand(port) as hand, hand_camera(hand) as cam:
 from tilde_policy.config.configuration_runner import RunnerConfig
 from tilde_policy.runner.chunk import ActionChunk
 from tilde_policy.runner.inference import InferenceWorker, infer_actions
-from tilde_policy.runner.loaded import LoadedPolicy, load_policy, warm_up
+from tilde_policy.runner.loaded import LoadedPolicy, load_policy, set_action_steps, warm_up
 from tilde_policy.runner.observation import Observation, Stale, policy_input, take_observation
 from tilde_policy.runner.runner import PolicyRunner, RunResult, open_log
 from tilde_policy.runner.stats import RunStats
@@ -29,6 +29,7 @@ __all__ = [
     "load_policy",
     "open_log",
     "policy_input",
+    "set_action_steps",
     "take_observation",
     "warm_up",
 ]

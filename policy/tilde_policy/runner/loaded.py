@@ -4,7 +4,7 @@ the buffer's rate and frame sizes."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
@@ -90,6 +90,17 @@ def load_policy(path: str | Path, *, ema: bool = True, device: str = "cpu") -> L
     sizes = {str(k): (int(v[0]), int(v[1])) for k, v in dict(meta.get("frame_sizes", {})).items()}
     lp = LoadedPolicy(policy, Normalizer.from_state_dict(state), data_cfg, float(meta["rate_hz"]), sizes)
     lp.source = str(ckpt)
+    return lp
+
+
+def set_action_steps(lp: LoadedPolicy, n: int | None) -> LoadedPolicy:
+    """`lp` executing `n` of each chunk's predicted steps before the next chunk is asked for
+    (receding-horizon replanning chosen at run time; None: as trained). Changes `lp` in place (its
+    config is checked again: n must fit in the horizon) and returns it."""
+    if n is not None:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ValueError(f"executed action steps must be an int >= 1, got {n!r}")
+        lp.policy.config = replace(lp.policy.config, n_action_steps=n)
     return lp
 
 
