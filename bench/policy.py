@@ -135,7 +135,7 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
     the final loss of each (the mean of the last three steps' losses)."""
     from tilde_policy.config.configuration_train import TrainConfig
     from tilde_policy.models.ema import EMAModel
-    from tilde_policy.train import LossModule, fast_autocast, make_optimizer
+    from tilde_policy.train import LossModule, fast_autocast, make_optimizer, to_channels_last
 
     torch.manual_seed(0)
     init = make_policy(cfg).state_dict()
@@ -150,6 +150,8 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
     for fast in (False, True):
         policy = make_policy(cfg).to(device)
         policy.load_state_dict(init)
+        if fast:
+            to_channels_last(policy)
         policy.train()
         tcfg = TrainConfig(steps=1, lr=1e-4, fast=fast)
         opt = make_optimizer(policy, tcfg)
@@ -177,6 +179,7 @@ def bench_train_speedup(cfg: DiffusionConfig, device: str, batch: int, steps: in
     print(
         f"BENCH policy.train_speedup_compact {fast_r / plain:.2f} x (fast {fast_r:.1f} / plain {plain:.1f} samples/s, "
         f"batch {batch}, {steps} steps; final loss fast {loss_f:.4f} / plain {loss_p:.4f}; fused AdamW, foreach EMA, "
+        "channels-last encoder, "
         f"bf16 autocast {bf16}; {device})"
     )
 

@@ -1,8 +1,11 @@
-"""The training fast path (TrainConfig.fast: fused AdamW, foreach EMA, bf16 autocast where native)
-trains what the plain path trains, and resumes exactly."""
+"""The training fast path (TrainConfig.fast: fused AdamW, foreach EMA, channels-last encoder, full
+batches, bf16 autocast where native) trains what the plain path trains, and resumes exactly."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +16,7 @@ from tilde_policy.checkpoint import checkpoint_dir_for, resolve_checkpoint
 from tilde_policy.config.configuration_models import DiffusionConfig
 from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.models import DiffusionPolicy
-from tilde_policy.train import bf16_native, fast_autocast, make_optimizer, train
+from tilde_policy.train import bf16_native, fast_autocast, full_batches, make_optimizer, train
 
 torch.set_num_threads(1)
 CFG = DiffusionConfig(
@@ -40,14 +43,14 @@ class Images(Dataset[dict[str, Any]]):
 
 
 def _run(
-    out: Path, fast: bool, steps: int = 40, resume: Path | None = None, **kw: Any
+    out: Path, fast: bool, steps: int = 40, resume: Path | None = None, n: int = 32, **kw: Any
 ) -> tuple[DiffusionPolicy, list[float]]:
     torch.manual_seed(0)
     policy = DiffusionPolicy(CFG)
     settings: dict[str, Any] = {"checkpoint_every": 1000, **kw}
     cfg = TrainConfig(steps=steps, batch_size=8, lr=1e-3, warmup_steps=2, log_every=1, out_dir=str(out), fast=fast,
                       **settings)  # fmt: skip
-    result = train(policy, Images(), cfg, policy_type="dp", resume_from=resume, progress=False)
+    result = train(policy, Images(n), cfg, policy_type="dp", resume_from=resume, progress=False)
     return policy, [loss for _, loss in result.train_losses]
 
 
@@ -80,8 +83,33 @@ def test_fast_path_trains_as_the_plain_path(tmp_path: Path) -> None:
 
 
 def test_fast_path_resumes_exactly(tmp_path: Path) -> None:
-    straight, _ = _run(tmp_path / "straight", True, steps=10)
-    _run(tmp_path / "first", True, steps=10, checkpoint_every=4)
-    resumed, _ = _run(tmp_path / "resumed", True, steps=10, resume=checkpoint_dir_for(tmp_path / "first", 4))
+    # 30 samples: 4 batches of 8 per epoch, the last filled up; the resume is mid-epoch 2
+    straight, _ = _run(tmp_path / "straight", True, steps=10, n=30)
+    _run(tmp_path / "first", True, steps=10, checkpoint_every=6, n=30)
+    resumed, _ = _run(tmp_path / "resumed", True, steps=10, resume=checkpoint_dir_for(tmp_path / "first", 6), n=30)
     for (k, a), b in zip(straight.state_dict().items(), resumed.state_dict().values(), strict=True):
         assert torch.equal(a, b), k
+
+
+def test_the_fast_path_fills_every_batch() -> None:
+    assert full_batches(range(10), 4) == [*range(10), 0, 1]  # the epoch's first samples again
+    assert full_batches([5, 3, 9], 8) == [5, 3, 9, 5, 3, 9, 5, 3]  # a dataset smaller than a batch
+    assert full_batches(range(8), 4) == list(range(8)) and full_batches([], 4) == []
+    for n, b in ((87, 64), (1, 3), (100, 7)):
+        out = full_batches(range(n), b)
+        assert len(out) % b == 0 and len(out) // b == -(-n // b) and set(out) == set(range(n))
+
+
+def test_the_fast_path_trains_through_an_epochs_short_batch(tmp_path: Path) -> None:
+    """87 samples in batches of 64, the main job's frames, 40 steps in a child process: with the
+    epoch's short batch let through (23), torch 2.13's channels-last oneDNN convolution backward
+    corrupts the heap within a few steps (measured: SIGSEGV in 2 s); full batches train through."""
+    script = Path(__file__).parent / "support" / "fast_short_batch.py"
+    repo = Path(__file__).resolve().parents[2]
+    path = os.pathsep.join([str(repo / "sdk"), str(repo / "policy"), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": path, "MALLOC_CHECK_": "3"}  # glibc checks the heap on every free
+    r = subprocess.run(
+        [sys.executable, str(script), "87", "40", str(tmp_path / "run")],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0 and "trained 40 steps" in r.stdout, (r.returncode, r.stderr[-2000:])

@@ -93,6 +93,36 @@ def make_optimizer(model: nn.Module, cfg: TrainConfig) -> torch.optim.AdamW:
     return torch.optim.AdamW(params, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay, **kernel)
 
 
+def to_channels_last(module: nn.Module) -> None:
+    """Every 4-d weight (the image encoder's convolutions) in channels-last layout, in place: oneDNN
+    then runs the convolutions without reordering each activation (the fast path)."""
+    with torch.no_grad():
+        for p in module.parameters():
+            if p.dim() == 4:
+                p.data = p.data.contiguous(memory_format=torch.channels_last)
+
+
+def _state_like_params(optimizer: torch.optim.Optimizer) -> None:
+    """Each per-parameter state tensor in its parameter's memory layout: a checkpoint stores them
+    plain, and the fused AdamW kernel reads state and weights element by element in memory order."""
+    for group in optimizer.param_groups:
+        for p in group["params"]:
+            for key, value in optimizer.state.get(p, {}).items():
+                if isinstance(value, torch.Tensor) and value.shape == p.shape:
+                    optimizer.state[p][key] = torch.empty_like(p, dtype=value.dtype).copy_(value)
+
+
+def full_batches(indices: Sequence[int], batch_size: int) -> list[int]:
+    """`indices` filled up to whole batches with its own first entries (the fast path: every step
+    the same batch size, which channels-last needs on CPU; the number of steps per epoch is the same)."""
+    out = list(indices)
+    short = -len(out) % batch_size
+    while short and out:
+        out += out[: min(short, len(indices))]
+        short = -len(out) % batch_size
+    return out
+
+
 # ---------------------------------------------------------------------------------------- distributed
 
 
@@ -347,6 +377,8 @@ def _train(
     total_steps = cfg.steps if cfg.steps is not None else cast(int, cfg.epochs) * batches_per_epoch
 
     policy.to(device)
+    if cfg.fast:  # 4-d weights (the image encoder's) channels-last; checkpoints store plain tensors
+        to_channels_last(policy)
     policy.train()
     loss_module: nn.Module = LossModule(policy, fast_autocast(cfg, device))
     if info.enabled:  # broadcasts rank 0's weights, so the EMA copy below starts from them on every rank
@@ -376,6 +408,8 @@ def _train(
                 f" = {state.batch_size * state.world_size} samples per step, this run has batch_size={cfg.batch_size}"
                 f" x world_size={info.world_size} = {cfg.batch_size * info.world_size}"
             )
+        if cfg.fast:
+            _state_like_params(optimizer)
         if not info.is_main:  # only rank 0's generator state is stored; others re-derive theirs
             seed_everything(cfg.seed + info.rank + state.step)
         step = state.step
@@ -433,10 +467,11 @@ def _train(
         task = bar.add_task("train", total=total_steps, completed=step, info="")
         while step < total_steps:
             base_sampler.set_epoch(epoch)
+            order = full_batches(list(base_sampler), cfg.batch_size) if cfg.fast else list(base_sampler)
             loader = DataLoader(
                 seeded_ds,
                 batch_size=cfg.batch_size,
-                sampler=_SkipSampler(list(base_sampler), skip * cfg.batch_size, epoch),
+                sampler=_SkipSampler(order, skip * cfg.batch_size, epoch),
                 num_workers=cfg.num_workers,
                 worker_init_fn=_seed_worker,
                 generator=torch.Generator().manual_seed(cfg.seed + epoch),

@@ -50,10 +50,11 @@ class TrainConfig:
     # leaves free, re-checked every 10 s (tilde_policy.threads: on a shared machine a thread per core
     # trains several times slower than one per free core).
     cpu_threads: int | str | None = None
-    # The fast path (train.py): AdamW's fused kernel, the EMA in foreach ops, and the forward under
-    # bf16 autocast where the device computes bf16 natively (CUDA; CPUs with AVX-512 BF16 or AMX).
-    # Same results within noise (bench/policy.py). Not channels-last: 1.3x more on this CPU, but torch
-    # 2.13's oneDNN convolution backward corrupts the heap once the batch size changes (docs/policy.md).
+    # The fast path (train.py): AdamW's fused kernel, the EMA in foreach ops, the encoder's weights
+    # channels-last, and the forward under bf16 autocast where the device computes bf16 natively
+    # (CUDA; CPUs with AVX-512 BF16 or AMX). Every batch full (an epoch's last one filled up with its
+    # first samples): torch 2.13's channels-last oneDNN convolution backward corrupts the heap once
+    # the batch size changes (docs/policy.md). Same results within noise (bench/policy.py).
     fast: bool = False
 
     def __post_init__(self) -> None:
