@@ -41,6 +41,7 @@ class DemoConfig:
     near_start_p: float = DEMO_NEAR_START_P
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
+    fast: bool = False  # TrainConfig.fast: the fused, channels-last, bf16-where-native training path
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
     horizon: int = 16
     # One observation step, not DP's two: as good within the spread (two rig datasets trained both

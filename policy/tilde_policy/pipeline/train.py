@@ -87,6 +87,7 @@ def train_policy(
         out_dir=str(out_dir),
         log_every=max(1, cfg.train_steps // 20),
         cpu_threads="auto",  # the cores other work leaves free (a busy machine trained 6x slower)
+        fast=cfg.fast,
     )
     result = train(
         policy, windows, tcfg, normalizer=normalizer, data_config=data_cfg, policy_type=policy_type, progress=progress
