@@ -271,7 +271,8 @@ def test_the_seeds_study_pools_training_seeds_and_rescores_other_horizons(tmp_pa
     assert "| 6 (as trained) | " in md.read_text() and "| 3 | " in md.read_text()
     frames = ReplayBuffer(tmp_path / "data" / "block_slide_n1_s1_24x32.zarr").get_episode(0)["img_in_hand"]
     assert frames.shape[1:] == (24, 32, 3)
-    saved = json.loads((tmp_path / "block_slide" / "seeds" / "s1" / "score_exec3.json").read_text())
+    (run,) = (tmp_path / "block_slide" / "seeds").glob("*/s1")  # under the configuration's digest
+    saved = json.loads((run / "score_exec3.json").read_text())
     assert saved["key"]["action_steps"] == 3 and saved["key"]["seed"] == 1
     lp = load_policy(saved["checkpoint"])
     assert lp.policy.config.image_size == (16, 24) and lp.policy.config.n_action_steps == 6

@@ -264,8 +264,9 @@ def rescore(
     key = {**arm_key(arm, data, n_demos, cfg, seed), "action_steps": action_steps}
     name = f"score_exec{action_steps}.json"
     if cfg.reuse and (done := _reused(out, key, name)) is not None:
-        log(f"  {arm.name:<22} seed {seed}, {action_steps} steps per chunk: {done[1].successes} (reused)")
-        return done[1]
+        s = done[1]
+        log(f"  {arm.name:<22} seed {seed}, {action_steps} steps per chunk: {s.successes}/{s.episodes} (reused)")
+        return s
     trained = _reused(out, arm_key(arm, data, n_demos, cfg, seed))
     if trained is None:
         raise RuntimeError(f"{out}: no trained arm with this key to score again; train_and_score it first")
@@ -352,13 +353,15 @@ def over_seeds(
 ) -> list[Score]:
     """DP with the camera over training seeds, each on its own demonstrations (the seed's set, as
     efficiency's): the configuration's pooled rate, the figure issue 23's targets are set on. Each
-    checkpoint is scored as trained and again executing each of `executed` steps per chunk."""
+    checkpoint is scored as trained and again executing each of `executed` steps per chunk. The runs
+    go under seeds/<digest of the configuration>/s<seed>, so configurations compared keep their arms."""
     trained = cfg.train.n_action_steps
+    tag = hashlib.sha256(json.dumps([asdict(cfg.train), asdict(cfg.direct), cfg.n_eval], default=str).encode())
     out = []
     for n in [trained, *(e for e in dict.fromkeys(executed) if e != trained)]:
         for s in seeds:
             data = demos(cfg, cfg.n_demos, seed=s, log=log)
-            run_dir = cfg.task_out / "seeds" / f"s{s}"
+            run_dir = cfg.task_out / "seeds" / tag.hexdigest()[:10] / f"s{s}"
             if n == trained:
                 sc = train_and_score(Arm("dp"), data, cfg.n_demos, cfg, s, run_dir, log)[1]
             else:
