@@ -310,3 +310,21 @@ def test_the_executed_steps_set_at_run_time_decide_how_often_a_chunk_is_asked_fo
         set_action_steps(load_policy(ckpt), 17)
     with pytest.raises(ValueError, match=">= 1"):
         set_action_steps(load_policy(ckpt), 0)
+
+
+def test_each_tasks_recipe_is_a_suite_configuration() -> None:
+    from tilde_policy.evaluation.recipes import RECIPES, Recipe
+
+    assert set(RECIPES) == {"block_slide", "cap_twist", "shape_insert"}
+    si = RECIPES["shape_insert"].apply(SuiteConfig(n_demos=7))
+    assert si.task == "shape_insert_one_mode" and si.n_demos == 7
+    assert si.direct.image_size == (96, 128) and si.train.image_size == (64, 96)
+    assert si.spec.task(None).__class__ is task_spec("shape_insert").task(None).__class__  # the same task, scored
+    bs = RECIPES["block_slide"].apply(SuiteConfig())
+    assert bs.direct == SuiteConfig().direct and bs.train == SuiteConfig().train  # the main configuration
+    with pytest.raises(ValueError, match="fit in the frames"):
+        Recipe("cap_twist", (48, 64), (64, 96))
+    with pytest.raises(ValueError, match="unknown task"):
+        Recipe("push_t")
+    with pytest.raises(SystemExit, match="no recipe for shape_insert_one_mode"):
+        evaluation_main(["seeds", "--task", "shape_insert_one_mode", "--recipe"])
