@@ -59,6 +59,32 @@ def _shape_insert(obj: ObjectSpec | None) -> ShapeInsert:
     return ShapeInsert(obj)
 
 
+def _cap_twist_spec(name: str, expert: CapTwistExpertConfig) -> TaskSpec:
+    return TaskSpec(
+        name,
+        CapTwist,
+        expert,
+        CapTwist.TEST_OBJECTS,
+        episode_time_s=6.0,
+        eval_time_s=7.0,
+        error_key="error_deg",
+        error_label="mean angle error (deg)",
+    )
+
+
+def _shape_insert_spec(name: str, expert: ShapeInsertExpertConfig) -> TaskSpec:
+    return TaskSpec(
+        name,
+        _shape_insert,
+        expert,
+        ShapeInsert.TEST_OBJECTS,
+        episode_time_s=9.0,
+        eval_time_s=10.0,
+        error_key="xy_error_mm",
+        error_label="mean distance to the hole (mm)",
+    )
+
+
 TASK_SPECS: dict[str, TaskSpec] = {
     "block_slide": TaskSpec(
         "block_slide",
@@ -72,39 +98,19 @@ TASK_SPECS: dict[str, TaskSpec] = {
         # As the main job records them: a share start with the block a few mm short (docs/world.md).
         demo_task=lambda: BlockSlide(near_start_p=DEMO_NEAR_START_P),
     ),
-    "cap_twist": TaskSpec(
-        "cap_twist",
-        CapTwist,
-        CapTwistExpertConfig(),
-        CapTwist.TEST_OBJECTS,
-        episode_time_s=6.0,
-        eval_time_s=7.0,
-        error_key="error_deg",
-        error_label="mean angle error (deg)",
-    ),
-    "shape_insert": TaskSpec(
-        "shape_insert",
-        _shape_insert,
-        ShapeInsertExpertConfig(),
-        ShapeInsert.TEST_OBJECTS,
-        episode_time_s=9.0,
-        eval_time_s=10.0,
-        error_key="xy_error_mm",
-        error_label="mean distance to the hole (mm)",
-    ),
+    "cap_twist": _cap_twist_spec("cap_twist", CapTwistExpertConfig()),
+    # Issue 23's study: the expert in one grip (all four fingers; the multimodal expert draws among
+    # three). DP with the camera, 96x128 (80x96 crop): 5/20 and 7/20 on two seeds, against 13/20 and
+    # 4/20 from the three grips (docs/results.md): the grip's modes are not what holds Cap Twist back.
+    "cap_twist_one_grip": _cap_twist_spec("cap_twist_one_grip", CapTwistExpertConfig(modes=("quad",))),
+    "shape_insert": _shape_insert_spec("shape_insert", ShapeInsertExpertConfig()),
     # Shape Insert from an expert in one mode (always the short way round, turning while carrying, placed
     # by fingers 1 and 3: the multimodal expert's 12 modes -> 1), the same task and evaluation. At 96x128
     # (64x96 crop) DP with the camera seated 11, 18 and 14 of 20 on three seeds, against 6/20 and 13/20
     # from the 12-mode demonstrations (docs/results.md, issue 23).
-    "shape_insert_one_mode": TaskSpec(
+    "shape_insert_one_mode": _shape_insert_spec(
         "shape_insert_one_mode",
-        _shape_insert,
         ShapeInsertExpertConfig(long_way_p=0.0, turn_modes=("turn-carrying",), placers=((1, 3),)),
-        ShapeInsert.TEST_OBJECTS,
-        episode_time_s=9.0,
-        eval_time_s=10.0,
-        error_key="xy_error_mm",
-        error_label="mean distance to the hole (mm)",
     ),
 }
 
