@@ -1,7 +1,8 @@
 # Tilde: one entry point for building, testing and benchmarking everything.
 #   make test          every test: generated-file check, lint, native, AVR (simavr), M0 (qemu), fuzz, pytest
 #   make bench [B=g]   benchmarks, all groups or one (protocol, telehand, deltahand, sdk, policy, world)
-#   make demo          the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy
+#   make demo [TASK=]  the main job on the virtual rig and the MuJoCo world (no hardware): record, train, deploy;
+#                      TASK block_slide (default), cap_twist or shape_insert, each with its recipe
 #   make demo-fewstep  after make demo: its policy distilled to one pass per chunk, evaluated as make demo evaluates
 #   make sim-boards    only the virtual rig's binaries (virtual DeltaHand, simavr harness, Mega image): what demo builds
 #   make demo-sdk      the SDK's own job on the virtual rig: teleop, record, dataset, LeRobot export, plots
@@ -9,7 +10,8 @@
 #                      lerobot-teleoperate/record/train/eval, async inference) against the real LeRobot, on the
 #                      virtual rig; not part of `make test`: it makes LEROBOT_VENV (default .lerobot-venv,
 #                      ~5.8 GB) with LEROBOT_PYTHON (3.12+); LEROBOT_TEST_ARGS='-m "not slow"' skips the commands
-#   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger;
+#   make eval [STUDY=] [TASK=] the evaluation suite (docs/results.md): ablation, efficiency, robustness, dagger,
+#                      seeds;
 #                      TASK block_slide, cap_twist or shape_insert
 #   make generate      re-render protocol/tilde.yaml into C++, Python and docs
 #   make golden        rewrite protocol/golden.json after a deliberate wire change
@@ -22,6 +24,7 @@ PY := .venv/bin/python
 NATIVE := build/native
 JOBS ?= $(shell nproc)
 B ?= all
+TASK ?= block_slide
 BENCH_GROUPS := protocol telehand deltahand sdk policy world learning
 
 .PHONY: deps setup generate golden check-generated lint native sim-boards avr avr-images m0 fuzz pytest policy-test hil test bench demo demo-fewstep demo-sdk eval clean \
@@ -130,7 +133,7 @@ bench-learning: setup
 	MUJOCO_GL=egl $(PY) bench/learning.py
 
 demo: setup sim-boards
-	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo
+	MUJOCO_GL=egl $(PY) -m tilde_policy.world_demo --task $(TASK)
 
 # The few-step (consistency-distilled) policy of the last `make demo` run (docs/policy.md).
 demo-fewstep: setup sim-boards
@@ -162,7 +165,6 @@ lerobot-test: setup sim-boards $(LEROBOT_VENV)/.stamp
 		integrations/lerobot/tests
 
 STUDY ?= all
-TASK ?= block_slide
 eval: setup
 	MUJOCO_GL=egl $(PY) -m tilde_policy.evaluation $(STUDY) --task $(TASK)
 

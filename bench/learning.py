@@ -1,5 +1,5 @@
 """What the learning stack learns: the diffusion policy with the camera, each task's recipe (the
-configuration measured best, tilde_policy.evaluation.recipes: the suite's 40 demonstrations and
+configuration measured best, tilde_policy.config.configuration_recipes: the suite's 40 demonstrations and
 DemoConfig, with the task's expert, frames and crop), trained here and scored on the task's 20 unseen
 resets, no boards. Demonstrations are cached (recorded once per
 task, seed and code version, under build/bench-learning); the training and the score never are.
@@ -23,8 +23,8 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from tilde_policy.evaluation.recipes import RECIPES
-from tilde_policy.evaluation.suite import Arm, SuiteConfig, demos, train_and_score
+from tilde_policy.config.configuration_recipes import RECIPES
+from tilde_policy.evaluation.suite import Arm, SuiteConfig, demos, train_and_score, with_recipe
 from tilde_sdk.paths import REPO_ROOT
 
 TASKS = ("block_slide", "cap_twist", "shape_insert")
@@ -38,7 +38,7 @@ def main() -> int:
     a = ap.parse_args()
     for task in a.tasks:
         t0 = time.perf_counter()
-        cfg = RECIPES[task].apply(SuiteConfig(out=a.out, reuse=False))
+        cfg = with_recipe(SuiteConfig(out=a.out, reuse=False), RECIPES[task])
         data = demos(cfg, cfg.n_demos, seed=a.seed)
         run = a.out / task / f"dp_camera_s{a.seed}"
         run.mkdir(parents=True, exist_ok=True)

@@ -313,15 +313,19 @@ def test_the_executed_steps_set_at_run_time_decide_how_often_a_chunk_is_asked_fo
 
 
 def test_each_tasks_recipe_is_a_suite_configuration() -> None:
-    from tilde_policy.evaluation.recipes import RECIPES, Recipe
+    from tilde_policy.config.configuration_recipes import RECIPES, Recipe
+    from tilde_policy.evaluation.suite import with_recipe
 
     assert set(RECIPES) == {"block_slide", "cap_twist", "shape_insert"}
-    si = RECIPES["shape_insert"].apply(SuiteConfig(n_demos=7))
+    si = with_recipe(SuiteConfig(n_demos=7), RECIPES["shape_insert"])
     assert si.task == "shape_insert_one_mode" and si.n_demos == 7
     assert si.direct.image_size == (96, 128) and si.train.image_size == (64, 96)
     assert si.spec.task(None).__class__ is task_spec("shape_insert").task(None).__class__  # the same task, scored
-    bs = RECIPES["block_slide"].apply(SuiteConfig())
-    assert bs.direct == SuiteConfig().direct and bs.train == SuiteConfig().train  # the main configuration
+    bs = with_recipe(SuiteConfig(), RECIPES["block_slide"])
+    assert bs.direct == SuiteConfig().direct and bs.train.image_size == SuiteConfig().train.image_size
+    demo = RECIPES["cap_twist"].demo_config(DemoConfig())
+    assert (demo.task, demo.frames, demo.image_size, demo.eval_time_s) == ("cap_twist", (96, 128), (80, 96), 10.0)
+    assert RECIPES["block_slide"].demo_config(DemoConfig()).eval_time_s == DemoConfig().eval_time_s
     with pytest.raises(ValueError, match="fit in the frames"):
         Recipe("cap_twist", (48, 64), (64, 96))
     with pytest.raises(ValueError, match="unknown task"):

@@ -99,3 +99,27 @@ def test_demo_config_rejects_a_hold_outside_the_episode() -> None:
         with pytest.raises(ValueError, match="done_hold_s must be None or in"):
             DemoConfig(episode_time_s=6.0, done_hold_s=bad)
     assert DemoConfig(done_hold_s=None).done_hold_s is None
+
+
+def test_world_demo_runs_an_in_hand_task_with_its_recipe(tmp_path: Path) -> None:
+    """`make demo TASK=cap_twist` at toy sizes: the Cap Twist expert through the rig, the recipe's
+    96x128 frames stored and its 80x96 crop trained on, the task's error scored."""
+    from dataclasses import replace
+
+    from tilde_policy.config.configuration_recipes import RECIPES
+    from tilde_policy.runner import load_policy
+
+    base = DemoConfig(n_demos=1, train_steps=1, n_eval=1, n_videos=0, done_hold_s=0.5)
+    cfg = replace(RECIPES["cap_twist"].demo_config(base), eval_time_s=1.5)
+    res = run_demo(tmp_path / "out", cfg)
+    assert len(res.recorded) == 1 and res.expert_success == [True]
+    with load_episode(res.recorded[0]) as ep:
+        assert str(ep.meta["task"]).startswith("cap_twist: ")
+    assert res.dataset is not None
+    rb = ReplayBuffer(res.dataset)
+    assert np.asarray(rb[next(k for k in sorted(rb.keys()) if "in_hand" in k)]).shape[1:3] == (96, 128)
+    assert res.checkpoint is not None and load_policy(res.checkpoint).policy.config.image_size == (80, 96)
+    (scored,) = res.evaluation
+    assert isinstance(scored.success, bool) and 0.0 <= scored.error < 180.0 and scored.best_error <= scored.error
+    summary = json.loads((res.out / "summary.json").read_text())
+    assert summary["config"]["task"] == "cap_twist" and "error" in summary["evaluation"][0]

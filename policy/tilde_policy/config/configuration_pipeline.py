@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from tilde_sdk.world.tasks.block_slide import DEMO_NEAR_START_P
+from tilde_sdk.world.tasks.registry import task_spec
 
 CAMERA = "in_hand"
 DEMO_SEED, EVAL_SEED = 0, 100_000  # evaluation resets never seen in the demonstrations
@@ -30,7 +31,13 @@ class DemoConfig:
     # "done, stay" windows (1 s: 10 steps at 10 Hz); the job records in ~280 s instead of ~327 and
     # evaluates in 137-160 s instead of ~160 (docs/runs.md).
     done_hold_s: float | None = 1.0
-    image_size: tuple[int, int] = (48, 64)  # (h, w) in the replay buffer: ~1 mm per px at the block top
+    # The main job's world task (tilde_sdk.world.tasks.registry; world_demo --task). The suite sets its
+    # own (SuiteConfig.task) and does not read this.
+    task: str = "block_slide"
+    image_size: tuple[int, int] = (48, 64)  # (h, w) the encoder sees: ~1 mm per px at the block top
+    # (h, w) stored in the main job's replay buffer, the encoder taking its centre crop of image_size
+    # (None: image_size, no crop). The suite stores DirectConfig.image_size.
+    frame_size: tuple[int, int] | None = None
     batch_size: int = 64
     lr: float = 1e-3
     n_videos: int = 3  # evaluation episodes written to the mp4
@@ -65,7 +72,15 @@ class DemoConfig:
     num_inference_steps: int = 10
     mlp_dims: tuple[int, ...] = (512, 512, 256)  # BC and IBC (ablation only)
 
+    @property
+    def frames(self) -> tuple[int, int]:
+        """The stored frames (h, w)."""
+        return self.frame_size if self.frame_size is not None else self.image_size
+
     def __post_init__(self) -> None:
+        task_spec(self.task)  # an unknown task fails here, with the known ones
+        if self.frames[0] < self.image_size[0] or self.frames[1] < self.image_size[1]:
+            raise ValueError(f"DemoConfig: frame_size {self.frames} is smaller than image_size {self.image_size}")
         if not 0.0 <= self.near_start_p <= 1.0:
             raise ValueError(f"DemoConfig.near_start_p must be in [0, 1], got {self.near_start_p}")
         if self.done_hold_s is not None and not 0.0 <= self.done_hold_s < self.episode_time_s:

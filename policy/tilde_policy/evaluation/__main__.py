@@ -11,8 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from tilde_policy.config.configuration_pipeline import DemoConfig
-from tilde_policy.evaluation.recipes import RECIPES
-from tilde_policy.evaluation.suite import STUDIES, SuiteConfig, run
+from tilde_policy.config.configuration_recipes import RECIPES
+from tilde_policy.evaluation.suite import STUDIES, SuiteConfig, run, with_recipe
 from tilde_sdk.world.tasks.registry import TASK_SPECS
 
 
@@ -49,7 +49,9 @@ def main(argv: list[str] | None = None) -> int:
     base = SuiteConfig()
     ap.add_argument("--task", choices=list(TASK_SPECS), default=base.task, help="the world task")
     ap.add_argument(
-        "--recipe", action="store_true", help="the task's configuration measured best (recipes.py), not the main one"
+        "--recipe",
+        action="store_true",
+        help="the task's configuration measured best (configuration_recipes.py), not the main one",
     )
     ap.add_argument("--frames", type=int, nargs=2, metavar=("H", "W"), help="stored frames (default 48 64)")
     ap.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), help="the encoder's centre crop (default: frames)")
@@ -70,16 +72,14 @@ def main(argv: list[str] | None = None) -> int:
     if a.recipe:
         if a.task not in RECIPES:
             raise SystemExit(f"--recipe: no recipe for {a.task}; recipes: {', '.join(RECIPES)}")
-        cfg = RECIPES[a.task].apply(cfg)
+        cfg = with_recipe(cfg, RECIPES[a.task])
     train = replace(cfg.train, train_steps=a.train_steps, **demo_overrides(a.set))
-    direct = cfg.direct
-    if a.frames is not None:
-        direct = replace(direct, image_size=tuple(a.frames))
-        train = replace(train, image_size=tuple(a.frames))
-    if a.crop is not None:
-        train = replace(train, image_size=tuple(a.crop))
-    if train.image_size[0] > direct.image_size[0] or train.image_size[1] > direct.image_size[1]:
-        raise SystemExit(f"--crop {train.image_size} does not fit in the frames {direct.image_size}")
+    frames = tuple(a.frames) if a.frames is not None else cfg.direct.image_size
+    crop = tuple(a.crop) if a.crop is not None else frames if a.frames is not None else train.image_size
+    if crop[0] > frames[0] or crop[1] > frames[1]:
+        raise SystemExit(f"--crop {crop} does not fit in the frames {frames}")
+    direct = replace(cfg.direct, image_size=frames)
+    train = replace(train, image_size=crop, frame_size=frames)
     cfg = replace(
         cfg,
         n_demos=a.demos,

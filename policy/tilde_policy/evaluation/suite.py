@@ -18,7 +18,7 @@ in its run folder, so a study cut off and run again, or run with more seeds, tra
 
 `--task` picks the world task (the world's registry, tilde_sdk.world.tasks.registry: block_slide, the
 default, cap_twist, shape_insert, and the one-mode experts' variants); `--recipe` the configuration
-measured best for it (recipes.py); `--frames`, `--crop` and `--set` change the configuration.
+measured best for it (config/configuration_recipes.py); `--frames`, `--crop` and `--set` change the configuration.
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ import torch
 import tilde_policy
 import tilde_sdk
 from tilde_policy.config.configuration_pipeline import DemoConfig
+from tilde_policy.config.configuration_recipes import Recipe
 from tilde_policy.evaluation.direct import CAMERA, DirectConfig, Rollout, record_direct, rollout
 from tilde_policy.pipeline.train import train_policy
 from tilde_policy.runner import load_policy, set_action_steps
@@ -83,6 +84,12 @@ class SuiteConfig:
     @property
     def task_out(self) -> Path:
         return self.out / self.task
+
+
+def with_recipe(cfg: SuiteConfig, recipe: Recipe) -> SuiteConfig:
+    """`cfg` with the recipe's task, stored frames and crop (the suite keeps the task's episode lengths)."""
+    train = replace(cfg.train, task=recipe.task, image_size=recipe.image_size, frame_size=recipe.frames)
+    return replace(cfg, task=recipe.task, direct=replace(cfg.direct, image_size=recipe.frames), train=train)
 
 
 @dataclass(frozen=True)

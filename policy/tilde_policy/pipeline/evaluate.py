@@ -1,7 +1,7 @@
 """Stage 4, closed-loop evaluation on the hand: K episodes of a trained checkpoint through the policy
 runner on the virtual DeltaHand, the world following it; each from the rest pose and a fresh world
-reset, until `eval_time_s` or done (the block in the goal, the hand home), scored by the task's check
-at its end."""
+reset, until `eval_time_s` or done (the task solved, the hand home), scored by the task's check at
+its end (DemoConfig.task: Block Slide by default)."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ from tilde_policy.runner import LoadedPolicy, PolicyRunner, load_policy, warm_up
 from tilde_sdk.camera import Camera
 from tilde_sdk.clients.deltahand import DeltaHand
 from tilde_sdk.world import World
-from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig
+from tilde_sdk.world.tasks.registry import task_spec
 
 
 @contextmanager
@@ -62,13 +62,14 @@ def evaluate(
     video_frames: list[list[npt.NDArray[np.uint8]]],
 ) -> list[EvalEpisode]:
     """K episodes: rest pose, a new world reset, the policy closed-loop for eval_time_s or until done
-    (`done_hold_s` with the block in the goal and the hand home); success is the task's check at the
-    end (first_success_s also notes when it first held)."""
+    (`done_hold_s` with the task solved and the hand home); success is the task's check at the end
+    (first_success_s also notes when it first held)."""
     # One intra-op thread: the tiny model gains nothing from two (27 against 31 ms alone), and beside
     # the world, the camera and the board simulator a second thread mostly waits for a core.
     torch.set_num_threads(1)
     warm_up(lp)
-    rest = BlockSlideExpertConfig().rest_joints()
+    spec = task_spec(cfg.task)
+    rest = spec.rest()
     out: list[EvalEpisode] = []
     with stage_progress(con) as bar:
         task = bar.add_task("evaluation", total=cfg.n_eval, info="")
@@ -79,18 +80,18 @@ def evaluate(
             # loaded machine) must not make the reset put a tip inside the block.
             world.reset(np.random.default_rng(seed), joints_mm=rest)
             first: list[float] = []
-            closest = [math.inf]
+            best = [math.inf]
             t0 = world.time
             done = threading.Event()
             settled = HeldFor(cfg.done_hold_s)
             ended: list[float] = []
 
             def check(
-                t0: float = t0, first: list[float] = first, closest: list[float] = closest,
+                t0: float = t0, first: list[float] = first, best: list[float] = best,
                 settled: HeldFor = settled, done: threading.Event = done, ended: list[float] = ended,
             ) -> None:  # fmt: skip
                 if world.task is not None:
-                    closest[0] = min(closest[0], world.task.info()["distance_mm"])
+                    best[0] = min(best[0], spec.error(world.task.info()))
                 ok = world.success()
                 if not first and ok:
                     first.append(world.time - t0)
@@ -112,17 +113,17 @@ def evaluate(
             follower.on_step = None
             with world.lock:
                 ok = world.success()
-                dist = world.task.info()["distance_mm"] if world.task is not None else float("nan")
+                err = spec.error(world.task.info()) if world.task is not None else float("nan")
             if frames:
                 video_frames.append(frames)
             out.append(
                 EvalEpisode(
-                    seed, bool(ok), first[0] if first else None, ended[0] if ended else None, dist,
-                    res.stop_reason, closest[0], realtime, res.stats.latency_ms_p95,
+                    seed, bool(ok), first[0] if first else None, ended[0] if ended else None, err,
+                    res.stop_reason, best[0], realtime, res.stats.latency_ms_p95,
                 )
             )  # fmt: skip
             n_ok = sum(e.success for e in out)
-            bar.update(task, advance=1, info=f"success {n_ok}/{len(out)}  last {dist:.1f} mm")
+            bar.update(task, advance=1, info=f"success {n_ok}/{len(out)}  last error {err:.1f}")
     return out
 
 

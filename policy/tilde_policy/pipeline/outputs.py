@@ -49,8 +49,15 @@ def write_video(episodes: list[list[npt.NDArray[np.uint8]]], path: Path, fps: fl
     return path
 
 
-def write_plot(ev: Sequence[EvalEpisode], losses: list[tuple[int, float]], path: Path) -> Path:
-    """Training loss, final distance per evaluation episode (tolerance line), time to first success."""
+def write_plot(
+    ev: Sequence[EvalEpisode],
+    losses: list[tuple[int, float]],
+    path: Path,
+    error_label: str = "block to goal at the end (mm)",
+    tolerance: float | None = 4.0,
+) -> Path:
+    """Training loss, the task's error at the end of each evaluation episode (with the task's
+    tolerance line where it has one), time to first success."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,11 +70,12 @@ def write_plot(ev: Sequence[EvalEpisode], losses: list[tuple[int, float]], path:
         ax[0].set_yscale("log")
     ax[0].set(title="training loss", xlabel="step")
     colors = ["tab:green" if e.success else "tab:red" for e in ev]
-    ax[1].bar(range(len(ev)), [e.distance_mm for e in ev], color=colors)
-    ax[1].axhline(4.0, color="k", ls="--", lw=1, label="tolerance 4 mm")
+    ax[1].bar(range(len(ev)), [e.error for e in ev], color=colors)
+    if tolerance is not None:
+        ax[1].axhline(tolerance, color="k", ls="--", lw=1, label=f"tolerance {tolerance:g}")
+        ax[1].legend()
     ax[1].set(title=f"evaluation: success {success_rate(ev):.0%} ({len(ev)} episodes)", xlabel="episode",
-              ylabel="block to goal at the end (mm)")  # fmt: skip
-    ax[1].legend()
+              ylabel=error_label)  # fmt: skip
     firsts = [e.first_success_s for e in ev if e.first_success_s is not None]
     ax[2].hist(firsts, bins=10)
     ax[2].set(title="time to first success", xlabel="s")

@@ -1,7 +1,8 @@
-"""Stage 2, demonstrations through the virtual rig: a scripted expert moves the TeleHand's sliders,
-twin mode carries the motion to the DeltaHand, and the SDK's RecordingSession records sliders,
-targets, joint states and the world's in-hand camera; each episode resets the world with its own
-seed and ends once the expert is done and home, as an operator presses "next"."""
+"""Stage 2, demonstrations through the virtual rig: the task's scripted expert (DemoConfig.task, the
+world's registry) moves the TeleHand's sliders, twin mode carries the motion to the DeltaHand, and the
+SDK's RecordingSession records sliders, targets, joint states and the world's in-hand camera; each
+episode resets the world with its own seed and ends once the expert is done and home, as an operator
+presses "next"."""
 
 from __future__ import annotations
 
@@ -23,7 +24,8 @@ from tilde_sdk.recorder import RecordingSession, SessionConfig, SessionResult, S
 from tilde_sdk.recorder.keys import EpisodeKey, QueueKeys
 from tilde_sdk.sim.rig import VirtualRig
 from tilde_sdk.world import BlockSlide, World
-from tilde_sdk.world.tasks.block_slide import BlockSlideExpert, BlockSlideExpertConfig
+from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig
+from tilde_sdk.world.tasks.registry import task_spec
 
 
 def record_demos(
@@ -38,21 +40,29 @@ def record_demos(
 ) -> tuple[SessionResult, list[bool]]:
     """N episodes through the real pipeline; returns the session's result and the expert's success per
     episode (the task's check when each episode ends)."""
-    rest = BlockSlideExpertConfig().rest_joints()
+    spec = task_spec(cfg.task)
+    rest = spec.rest()
     expert_ok: list[bool] = []
     state: dict[str, Any] = {"near": 0}
     keys = QueueKeys()  # "next" once the expert is done and home: the operator ends the episode
     home = HeldFor(cfg.done_hold_s)
     task = world.task
-    if not isinstance(task, BlockSlide):
-        raise TypeError(f"record_demos needs a BlockSlide world, got {type(task).__name__}")
+    if task is None or type(task) is not type(spec.task(None)):
+        raise TypeError(f"record_demos: {cfg.task} needs a {type(spec.task(None)).__name__} world, got {task!r}")
+    # Block Slide's expert takes the main job's modes (DemoConfig.expert_modes); the others their spec's.
+    expert_cfg = BlockSlideExpertConfig(modes=cfg.expert_modes) if isinstance(task, BlockSlide) else spec.expert_config
     session_cfg = SessionConfig(
         root=root,
-        task="block_slide: push the block into the green disc",
+        task=f"{cfg.task}: {(type(task).__doc__ or '').strip().splitlines()[0]}",
         num_episodes=cfg.n_demos,
         episode_time_s=cfg.episode_time_s,
         reset_time_s=cfg.reset_time_s,
-        rig={"rig": "virtual", "teleop": "direct twin", "world": "mujoco block_slide", "expert": "BlockSlideExpert"},
+        rig={
+            "rig": "virtual",
+            "teleop": "direct twin",
+            "world": f"mujoco {cfg.task}",
+            "expert": type(expert_cfg).__name__.removesuffix("Config"),
+        },
         calibration=tele.calibration().to_dict(),
         status_interval_s=0.05,  # the done check below runs on the ticks
     )
@@ -64,8 +74,8 @@ def record_demos(
         wait_until(lambda: at(hand, rest, 0.3), 2.0)
         rng = np.random.default_rng(DEMO_SEED + cfg.seed * 1000 + index)
         world.reset(rng, joints_mm=rest)
-        expert = BlockSlideExpert(world, rng, BlockSlideExpertConfig(modes=cfg.expert_modes), rest)
-        state["next"] = (index, expert, task.near_start)
+        expert = expert_cfg.make(world, rng, rest)
+        state["next"] = (index, expert, bool(getattr(task, "near_start", False)))
 
     with stage_progress(con) as bar:
         bar_task = bar.add_task("demonstrations", total=cfg.n_demos, info="")
@@ -100,14 +110,16 @@ def record_demos(
             if s.event == "warning":
                 bar.console.print(f"      [yellow]{s.message}")
 
-        task.near_start_p = cfg.near_start_p
+        if isinstance(task, BlockSlide):
+            task.near_start_p = cfg.near_start_p
         try:
             prepare(0)
             result = RecordingSession(
                 session_cfg, deltahand=hand, telehand=tele, cameras=[cam], keys=keys, on_status=show
             ).run()
         finally:
-            task.near_start_p = 0.0  # evaluation resets are the task's own
+            if isinstance(task, BlockSlide):
+                task.near_start_p = 0.0  # evaluation resets are the task's own
         bar.update(bar_task, completed=len(result.saved))
     return result, expert_ok
 

@@ -13,10 +13,10 @@ class EvalEpisode:
     seed: int
     success: bool
     first_success_s: float | None  # first time the task's check passed within the episode
-    done_s: float | None  # when the episode ended done (block in the goal, hand home, held), or None
-    distance_mm: float  # block centre to goal at the end
+    done_s: float | None  # when the episode ended done (the task solved, hand home, held), or None
+    error: float  # the task's error figure at the end (TaskSpec.error_key: Block Slide's block to goal, mm)
     stop_reason: str
-    closest_mm: float = float("nan")  # the nearest the block came to the goal within the episode
+    best_error: float = float("nan")  # the smallest it was within the episode
     world_realtime: float = float("nan")  # simulated s per wall s (below 1: the world fell behind)
     latency_ms_p95: float = float("nan")  # the runner's observation-to-chunk latency
 

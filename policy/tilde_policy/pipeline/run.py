@@ -22,8 +22,13 @@ from tilde_policy.pipeline.rig import measured, rig_and_world
 from tilde_policy.pipeline.train import train_policy
 from tilde_sdk.dataset import BuildConfig, ReplayBuffer, build_replay_buffer
 from tilde_sdk.twin import engage
-from tilde_sdk.world import BlockSlide, World
-from tilde_sdk.world.tasks.block_slide import BlockSlideExpertConfig
+from tilde_sdk.world import World
+from tilde_sdk.world.tasks.registry import task_spec
+
+
+def _error_axis(cfg: DemoConfig, world: World) -> tuple[str, float | None]:
+    """The plot's error label (the registry's) and the task's tolerance on it, where it has one."""
+    return task_spec(cfg.task).error_label, getattr(world.task, "tolerance_mm", None)
 
 
 def _fresh(out: Path) -> None:
@@ -43,11 +48,12 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     res = DemoResult(out)
     losses: list[tuple[int, float]] = []
     t_all = time.perf_counter()
-    rest = BlockSlideExpertConfig().rest_joints()
+    spec = task_spec(cfg.task)
+    rest = spec.rest()
 
     con.print("[bold][1/5][/] virtual rig (simavr TeleHand ⇄ twin UART ⇄ virtual DeltaHand) and the MuJoCo world")
     t = time.perf_counter()
-    world = World(BlockSlide())
+    world = World(spec.task(None))
     with rig_and_world(out / "rig", world) as (rig, tele, hand, follower, cam):
         # Engage needs the sliders near the DeltaHand's pose; then the sliders glide to the rest pose.
         start = measured(hand, rest)
@@ -78,10 +84,11 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     if not res.recorded:
         raise RuntimeError(f"no demonstration saved ({session.stopped_by}: {session.error})")
 
-    con.print(f"[bold][3/5][/] dataset at 20 Hz ({cfg.image_size[0]}x{cfg.image_size[1]} images), compact DP training")
+    crop = "" if cfg.frames == cfg.image_size else f", the encoder's {cfg.image_size[0]}x{cfg.image_size[1]} crop"
+    con.print(f"[bold][3/5][/] dataset at 20 Hz ({cfg.frames[0]}x{cfg.frames[1]} images{crop}), compact DP training")
     t = time.perf_counter()
     train_root = recordings_to_train_on(res.recorded, res.expert_success, out, cfg.keep_failed)
-    built = build_replay_buffer(train_root, out / "dataset.zarr", BuildConfig(rate_hz=20.0, image_size=cfg.image_size))
+    built = build_replay_buffer(train_root, out / "dataset.zarr", BuildConfig(rate_hz=20.0, image_size=cfg.frames))
     res.dataset, res.dataset_steps = built.path, built.steps
     rb = ReplayBuffer(built.path)
     con.print(
@@ -96,7 +103,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     res.times_s["train"] = time.perf_counter() - t
     con.print(f"      {cfg.train_steps} steps in {res.times_s['train']:.0f} s, final loss {res.final_loss:.4f}; {ckpt}")
 
-    until = "" if cfg.done_hold_s is None else " or until done (block in the goal, hand home)"
+    until = "" if cfg.done_hold_s is None else " or until done (the task solved, hand home)"
     con.print(
         f"[bold][4/5][/] closed-loop evaluation: {cfg.n_eval} episodes of up to {cfg.eval_time_s:g} s{until} "
         "through the runner"
@@ -109,7 +116,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     t = time.perf_counter()
     if videos:
         res.video = write_video(videos, out / "evaluation.mp4")
-    res.plot = write_plot(res.evaluation, losses, out / "evaluation.png")
+    res.plot = write_plot(res.evaluation, losses, out / "evaluation.png", *_error_axis(cfg, world))
     res.mapping_error_mm = write_episode_plots(res.recorded[: cfg.n_episode_plots], out / "plots", con)
     res.times_s["figures"] = time.perf_counter() - t
     res.times_s["total"] = time.perf_counter() - t_all
@@ -126,7 +133,7 @@ def run_demo(out: Path, cfg: DemoConfig | None = None, con: Console | None = Non
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     n_ok = sum(e.success for e in res.evaluation)
     con.print(
-        f"      [bold]Block Slide success {res.success_rate:.0%} ({n_ok}/{len(res.evaluation)})[/] with "
+        f"      [bold]{cfg.task} success {res.success_rate:.0%} ({n_ok}/{len(res.evaluation)})[/] with "
         f"{len(res.recorded)} demonstrations; stage times "
         + ", ".join(f"{k} {v:.0f} s" for k, v in res.times_s.items())
     )
@@ -143,14 +150,15 @@ def evaluate_checkpoint(ckpt: Path, out: Path, cfg: DemoConfig | None = None, co
     res = DemoResult(out, checkpoint=ckpt)
     t = time.perf_counter()
     con.print(f"[bold]evaluation[/] of {ckpt}: {cfg.n_eval} episodes of {cfg.eval_time_s:g} s through the runner")
-    res.evaluation, videos = evaluate_on_hand(ckpt, out, World(BlockSlide()), cfg, con)
+    world = World(task_spec(cfg.task).task(None))
+    res.evaluation, videos = evaluate_on_hand(ckpt, out, world, cfg, con)
     res.times_s["evaluate"] = time.perf_counter() - t
     if videos:
         res.video = write_video(videos, out / "evaluation.mp4")
-    res.plot = write_plot(res.evaluation, [], out / "evaluation.png")
+    res.plot = write_plot(res.evaluation, [], out / "evaluation.png", *_error_axis(cfg, world))
     summary = {"checkpoint": str(ckpt), "config": asdict(cfg), "success_rate": res.success_rate,
                "evaluation": [asdict(e) for e in res.evaluation], "times_s": res.times_s}  # fmt: skip
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=str))
     n_ok = sum(e.success for e in res.evaluation)
-    con.print(f"      [bold]Block Slide success {res.success_rate:.0%} ({n_ok}/{len(res.evaluation)})[/]; {out}")
+    con.print(f"      [bold]{cfg.task} success {res.success_rate:.0%} ({n_ok}/{len(res.evaluation)})[/]; {out}")
     return res
