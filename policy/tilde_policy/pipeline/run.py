@@ -28,7 +28,7 @@ from tilde_sdk.world.tasks.registry import task_spec
 
 def _error_axis(cfg: DemoConfig, world: World) -> tuple[str, float | None]:
     """The plot's error label (the registry's) and the task's tolerance on it, where it has one."""
-    return task_spec(cfg.task).error_label, getattr(world.task, "tolerance_mm", None)
+    return task_spec(cfg.task).error_label.removeprefix("mean "), getattr(world.task, "tolerance_mm", None)
 
 
 def _fresh(out: Path) -> None:
