@@ -1,12 +1,12 @@
 """What the learning stack learns: the diffusion policy with the camera, each task's recipe (the
 configuration measured best, tilde_policy.config.configuration_recipes: the suite's 40 demonstrations and
-DemoConfig, with the task's expert, frames and crop), trained here and scored on the task's 20 unseen
-resets, no boards. Demonstrations are cached (recorded once per
+DemoConfig, with the task's expert, frames, crop and, for Cap Twist, the scene reader its encoder starts
+from), trained here and scored on the task's 20 unseen resets, no boards. Demonstrations are cached (recorded once per
 task, seed and code version, under build/bench-learning); the training and the score never are.
 
 Prints, per task:
   BENCH learning.<task>.dp_camera_success <percent> percent
-  BENCH learning.<task>.train_s <seconds> s
+  BENCH learning.<task>.train_s <seconds> s   (the scene reader's training included, where the recipe has one)
   BENCH learning.<task>.wall_s <seconds> s   (demonstrations, training and scoring)
 
   MUJOCO_GL=egl .venv/bin/python bench/learning.py [--tasks block_slide cap_twist shape_insert] [--seed 0]

@@ -325,6 +325,8 @@ def test_each_tasks_recipe_is_a_suite_configuration() -> None:
     assert bs.direct == SuiteConfig().direct and bs.train.image_size == SuiteConfig().train.image_size
     demo = RECIPES["cap_twist"].demo_config(DemoConfig())
     assert (demo.task, demo.frames, demo.image_size, demo.eval_time_s) == ("cap_twist", (96, 128), (80, 96), 10.0)
+    assert demo.reader is not None and with_recipe(SuiteConfig(), RECIPES["cap_twist"]).train.reader == demo.reader
+    assert si.train.reader is None  # Shape Insert's encoder learns from its demonstrations alone
     assert RECIPES["block_slide"].demo_config(DemoConfig()).eval_time_s == DemoConfig().eval_time_s
     with pytest.raises(ValueError, match="fit in the frames"):
         Recipe("cap_twist", (48, 64), (64, 96))

@@ -103,15 +103,19 @@ def test_demo_config_rejects_a_hold_outside_the_episode() -> None:
 
 def test_world_demo_runs_an_in_hand_task_with_its_recipe(tmp_path: Path) -> None:
     """`make demo TASK=cap_twist` at toy sizes: the Cap Twist expert through the rig, the recipe's
-    96x128 frames stored and its 80x96 crop trained on, the task's error scored."""
+    96x128 frames stored and its 80x96 crop trained on from a (toy) scene reader, the task's error scored."""
     from dataclasses import replace
 
+    from tilde_policy.config.configuration_reader import ReaderConfig
     from tilde_policy.config.configuration_recipes import RECIPES
     from tilde_policy.runner import load_policy
 
     base = DemoConfig(n_demos=1, train_steps=1, n_eval=1, n_videos=0, done_hold_s=0.5)
     cfg = replace(RECIPES["cap_twist"].demo_config(base), eval_time_s=1.5)
+    assert cfg.reader is not None
+    cfg = replace(cfg, reader=ReaderConfig(n_scenes=8, n_test=4, steps=2, batch_size=4))
     res = run_demo(tmp_path / "out", cfg)
+    assert (res.out / "train" / "reader.pt").is_file()  # trained on the rig's demonstrations' poses
     assert len(res.recorded) == 1 and res.expert_success == [True]
     with load_episode(res.recorded[0]) as ep:
         assert str(ep.meta["task"]).startswith("cap_twist: ")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from tilde_policy.config.configuration_reader import ReaderConfig
 from tilde_sdk.world.tasks.block_slide import DEMO_NEAR_START_P
 from tilde_sdk.world.tasks.registry import task_spec
 
@@ -48,6 +49,12 @@ class DemoConfig:
     near_start_p: float = DEMO_NEAR_START_P
     keep_failed: bool = False  # train on the expert's failed demonstrations too (else set aside)
     seed: int = 0
+    # The camera backbone starts from a scene reader trained on scenes posed from the demonstrations
+    # (tilde_policy.reader; the recipe's), or from the one saved at encoder_init; None and None: from
+    # scratch. Kept frozen unless freeze_encoder is False.
+    reader: ReaderConfig | None = None
+    encoder_init: str | None = None
+    freeze_encoder: bool = True
     fast: bool = False  # TrainConfig.fast: the fused, channels-last, bf16-where-native training path
     # The compact DP: "sample" prediction learns in hundreds of steps; downsample 2 = 0.1 s steps.
     horizon: int = 16

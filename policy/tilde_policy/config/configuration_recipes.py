@@ -1,6 +1,7 @@
 """Each task's configuration measured best so far (docs/results.md, "What limits the in-hand tasks"):
 the registry task whose expert records the demonstrations, the frames the camera stores, the crop the
-encoder sees, and, for the main job through the rig, the episodes' lengths. `make demo TASK=...`,
+encoder sees, the scene reader its backbone starts from (tilde_policy.reader) and, for the main job
+through the rig, the episodes' lengths. `make demo TASK=...`,
 `make bench B=learning` and `python -m tilde_policy.evaluation --recipe` use them; DemoConfig's and
 the suite's defaults stay the main job's Block Slide configuration.
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from tilde_policy.config.configuration_pipeline import DemoConfig
+from tilde_policy.config.configuration_reader import ReaderConfig
 from tilde_sdk.world.tasks.registry import task_spec
 
 
@@ -23,6 +25,7 @@ class Recipe:
     # The main job's episodes through the rig (None: DemoConfig's); the suite uses the task's own.
     episode_time_s: float | None = None
     eval_time_s: float | None = None
+    reader: ReaderConfig | None = None  # the camera's backbone from a scene reader (tilde_policy.reader)
     why: str = ""
 
     def __post_init__(self) -> None:
@@ -37,7 +40,7 @@ class Recipe:
         return self.crop or self.frames
 
     def demo_config(self, base: DemoConfig) -> DemoConfig:
-        cfg = replace(base, task=self.task, image_size=self.image_size, frame_size=self.frames)
+        cfg = replace(base, task=self.task, image_size=self.image_size, frame_size=self.frames, reader=self.reader)
         if self.episode_time_s is not None:
             cfg = replace(cfg, episode_time_s=self.episode_time_s)
         return cfg if self.eval_time_s is None else replace(cfg, eval_time_s=self.eval_time_s)
@@ -51,7 +54,9 @@ RECIPES: dict[str, Recipe] = {
         (80, 96),
         episode_time_s=6.0,
         eval_time_s=10.0,
-        why="the best pooled Cap Twist arm: 17/40 on two seeds (2026-12-24)",
+        reader=ReaderConfig(),
+        why="a scene reader's frozen backbone: from the demonstrations alone the encoder did not read the "
+        "target (17/40 on two seeds, 2026-12-24); from 20 000 rendered scenes it does (2026-12-25)",
     ),
     "shape_insert": Recipe(
         "shape_insert_one_mode",

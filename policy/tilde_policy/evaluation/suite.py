@@ -87,9 +87,11 @@ class SuiteConfig:
 
 
 def with_recipe(cfg: SuiteConfig, recipe: Recipe) -> SuiteConfig:
-    """`cfg` with the recipe's task, stored frames and crop (the suite keeps the task's episode lengths)."""
+    """`cfg` with the recipe's task, stored frames, crop and scene reader (the suite keeps the task's
+    episode lengths)."""
     train = replace(cfg.train, task=recipe.task, image_size=recipe.image_size, frame_size=recipe.frames)
-    return replace(cfg, task=recipe.task, direct=replace(cfg.direct, image_size=recipe.frames), train=train)
+    direct = replace(cfg.direct, image_size=recipe.frames)
+    return replace(cfg, task=recipe.task, direct=direct, train=replace(train, reader=recipe.reader))
 
 
 @dataclass(frozen=True)

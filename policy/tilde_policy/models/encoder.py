@@ -9,6 +9,13 @@ from tilde_policy.config.configuration_models import PolicyConfig
 from tilde_policy.models.resnet import ResNet18GN
 
 
+def image_backbone(config: PolicyConfig) -> ResNet18GN:
+    """One camera's backbone as the policy builds it (a scene reader pretrains the same)."""
+    return ResNet18GN(
+        config.encoder_width, pool=config.pool, num_keypoints=config.num_keypoints, stem=config.encoder_stem
+    )
+
+
 class ObsEncoder(nn.Module):
     """obs {"state": (B, n, state_dim), "img_<cam>": (B, n, 3, H, W) in [0, 1]} -> (B, out_dim).
 
@@ -21,14 +28,7 @@ class ObsEncoder(nn.Module):
         self.cameras = config.cameras
         self.n_obs_steps = config.n_obs_steps
         self.state_dim = config.state_dim
-        self.backbones = nn.ModuleDict(
-            {
-                cam: ResNet18GN(
-                    config.encoder_width, pool=config.pool, num_keypoints=config.num_keypoints, stem=config.encoder_stem
-                )
-                for cam in config.cameras
-            }
-        )
+        self.backbones = nn.ModuleDict({cam: image_backbone(config) for cam in config.cameras})
         self.out_dim = config.obs_feature_dim
 
     def _steps(self, x: torch.Tensor, key: str) -> torch.Tensor:

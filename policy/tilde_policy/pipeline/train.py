@@ -3,6 +3,7 @@ the evaluation suite's ablation) and its training on a replay buffer, the window
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +14,9 @@ from tilde_policy.config.configuration_train import TrainConfig
 from tilde_policy.data import make_datasets
 from tilde_policy.data.in_memory import InMemoryWindows
 from tilde_policy.models import make_policy
+from tilde_policy.reader import start_from_reader, train_reader
 from tilde_policy.train import seed_everything, train
+from tilde_sdk.world.tasks.registry import task_spec
 
 
 def policy_configs(
@@ -62,6 +65,10 @@ def policy_configs(
     return policy, data
 
 
+def _quiet(_line: str) -> None:
+    pass
+
+
 def train_policy(
     buffer: Path,
     out_dir: Path,
@@ -76,6 +83,13 @@ def train_policy(
     train_ds, _, normalizer = make_datasets(data_cfg)
     windows = InMemoryWindows(train_ds, len(train_ds))
     policy = make_policy(policy_cfg)
+    if cameras and cfg.encoder_init is not None:
+        start_from_reader(policy, Path(cfg.encoder_init), policy_cfg, cfg.freeze_encoder)
+    elif cameras and cfg.reader is not None:  # a reader of this task, its scenes posed from `buffer`
+        path = out_dir / "reader.pt"
+        rcfg = replace(cfg.reader, seed=cfg.seed)
+        train_reader(task_spec(cfg.task), buffer, path, rcfg, policy_cfg, cfg.frames, print if progress else _quiet)
+        start_from_reader(policy, path, policy_cfg, cfg.freeze_encoder)
     tcfg = TrainConfig(
         steps=cfg.train_steps,
         batch_size=min(cfg.batch_size, len(windows)),
