@@ -127,7 +127,7 @@ def load_reader_backbone(path: Path, policy: PolicyConfig) -> dict[str, torch.Te
     """The saved backbone's state dict, after checking it was trained for `policy`'s backbone and crop."""
     saved = torch.load(path, map_location="cpu", weights_only=False)
     want = {f: getattr(policy, f) for f in ENCODER_FIELDS}
-    got = {k: tuple(v) if isinstance(v, list) else v for k, v in saved["encoder"].items()}
+    got = saved["encoder"]  # pickled as saved: tuples stay tuples
     if got != want:
         raise ValueError(f"reader {path} was trained for the encoder {got}, the policy has {want}")
     state: dict[str, torch.Tensor] = saved["backbone"]
