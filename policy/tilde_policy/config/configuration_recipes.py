@@ -39,8 +39,14 @@ class Recipe:
         """What the encoder sees (DemoConfig.image_size)."""
         return self.crop or self.frames
 
+    def training(self, base: DemoConfig) -> DemoConfig:
+        """`base` with the recipe's task, frames, crop and reader: what the suite trains (it keeps the
+        task's own episode lengths)."""
+        return replace(base, task=self.task, image_size=self.image_size, frame_size=self.frames, reader=self.reader)
+
     def demo_config(self, base: DemoConfig) -> DemoConfig:
-        cfg = replace(base, task=self.task, image_size=self.image_size, frame_size=self.frames, reader=self.reader)
+        """`training(base)` with the main job's episode lengths through the rig."""
+        cfg = self.training(base)
         if self.episode_time_s is not None:
             cfg = replace(cfg, episode_time_s=self.episode_time_s)
         return cfg if self.eval_time_s is None else replace(cfg, eval_time_s=self.eval_time_s)

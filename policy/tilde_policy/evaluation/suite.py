@@ -89,9 +89,8 @@ class SuiteConfig:
 def with_recipe(cfg: SuiteConfig, recipe: Recipe) -> SuiteConfig:
     """`cfg` with the recipe's task, stored frames, crop and scene reader (the suite keeps the task's
     episode lengths)."""
-    train = replace(cfg.train, task=recipe.task, image_size=recipe.image_size, frame_size=recipe.frames)
     direct = replace(cfg.direct, image_size=recipe.frames)
-    return replace(cfg, task=recipe.task, direct=direct, train=replace(train, reader=recipe.reader))
+    return replace(cfg, task=recipe.task, direct=direct, train=recipe.training(cfg.train))
 
 
 @dataclass(frozen=True)
